@@ -1,0 +1,198 @@
+"""The environment protocol shared by every jaxdqn environment.
+
+It is gymnax's (v1.0) functional shape, so a gymnax environment drops in unchanged and a
+jaxdqn environment is usable by gymnax code:
+
+- ``env.reset(key, params) -> (obs, state)``
+- ``env.step(key, state, action, params) -> (obs, state, reward, terminated, truncated, info)``
+
+``step`` resets automatically when an episode ends (terminated or truncated). The reset is
+drawn from a fresh key split off the step key, so consecutive episodes start from different
+states. The observation reached *before* the reset is returned as
+``info["final_observation"]``: a learner bootstraps from it on truncation.
+
+State and parameters are frozen pytrees (``flax.struct.dataclass``). Fields that may differ
+across a vmapped sweep (set points, reward weights, randomization flags) are array leaves of
+``EnvParams``; fields that change array shapes (maze size, image size, number of joints) are
+static: attributes of the environment object, fixed when it is made.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any, Generic, TypeVar
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+
+@struct.dataclass
+class EnvState:
+    """Base state: every episode counts its steps in ``time``."""
+
+    time: jax.Array
+
+
+@struct.dataclass
+class EnvParams:
+    """Base parameters: the time limit that truncates an episode."""
+
+    max_steps_in_episode: int = 1
+
+
+TEnvState = TypeVar("TEnvState", bound=EnvState)
+TEnvParams = TypeVar("TEnvParams", bound=EnvParams)
+
+
+class Space:
+    """A jittable space, compatible with gymnax's ``spaces``."""
+
+    shape: tuple[int, ...]
+    dtype: Any
+
+    def sample(self, key: jax.Array) -> jax.Array:
+        raise NotImplementedError
+
+    def contains(self, x: jax.Array) -> jax.Array:
+        raise NotImplementedError
+
+
+class Discrete(Space):
+    """Integers ``0 .. n-1``."""
+
+    def __init__(self, n: int, dtype: Any = jnp.int32):
+        if n < 1:
+            raise ValueError(f"Discrete: n must be >= 1, got {n}")
+        self.n = int(n)
+        self.shape = ()
+        self.dtype = jnp.dtype(dtype)
+
+    def __repr__(self) -> str:
+        return f"Discrete({self.n})"
+
+    def sample(self, key: jax.Array) -> jax.Array:
+        return jax.random.randint(key, (), 0, self.n, dtype=self.dtype)
+
+    def contains(self, x: jax.Array) -> jax.Array:
+        x = jnp.asarray(x)
+        return jnp.logical_and(x >= 0, x < self.n)
+
+
+class Box(Space):
+    """An array with elementwise bounds ``low <= x <= high``."""
+
+    def __init__(self, low: Any, high: Any, shape: Sequence[int], dtype: Any = jnp.float32):
+        self.shape = tuple(int(s) for s in shape)
+        self.dtype = jnp.dtype(dtype)
+        self.low = np.broadcast_to(np.asarray(low, dtype=self.dtype), self.shape)
+        self.high = np.broadcast_to(np.asarray(high, dtype=self.dtype), self.shape)
+
+    def __repr__(self) -> str:
+        return f"Box(shape={self.shape}, dtype={self.dtype.name})"
+
+    def sample(self, key: jax.Array) -> jax.Array:
+        if jnp.issubdtype(self.dtype, jnp.integer):
+            return jax.random.randint(
+                key, self.shape, self.low, self.high.astype(np.int64) + 1
+            ).astype(self.dtype)
+        return jax.random.uniform(key, self.shape, minval=self.low, maxval=self.high).astype(
+            self.dtype
+        )
+
+    def contains(self, x: jax.Array) -> jax.Array:
+        x = jnp.asarray(x)
+        return jnp.logical_and(jnp.all(x >= self.low), jnp.all(x <= self.high))
+
+
+class Environment(Generic[TEnvState, TEnvParams]):
+    """Base class of a pure-JAX environment (gymnax v1.0 protocol).
+
+    Subclasses implement ``reset_env``, ``step_env``, ``default_params``, ``num_actions``,
+    ``observation_space`` and ``render``; ``step`` adds the time limit and the auto-reset.
+    """
+
+    #: The registered id (``"Tank-v0"``); set by subclasses.
+    id: str = ""
+
+    @property
+    def default_params(self) -> TEnvParams:
+        raise NotImplementedError
+
+    @property
+    def name(self) -> str:
+        return self.id or type(self).__name__
+
+    @property
+    def num_actions(self) -> int:
+        raise NotImplementedError
+
+    def action_space(self, params: TEnvParams | None = None) -> Discrete:
+        return Discrete(self.num_actions)
+
+    def observation_space(self, params: TEnvParams | None = None) -> Box:
+        raise NotImplementedError
+
+    def reset_env(self, key: jax.Array, params: TEnvParams) -> tuple[jax.Array, TEnvState]:
+        raise NotImplementedError
+
+    def step_env(
+        self, key: jax.Array, state: TEnvState, action: jax.Array, params: TEnvParams
+    ) -> tuple[jax.Array, TEnvState, jax.Array, jax.Array, dict[str, Any]]:
+        """One transition without the time limit or reset: ``(obs, state, reward, terminated, info)``.
+
+        ``state.time`` must be incremented here.
+        """
+        raise NotImplementedError
+
+    def render(self, state: TEnvState, params: TEnvParams | None = None) -> jax.Array:
+        """A frame of ``state`` as a ``uint8 [H, W, 3]`` RGB array (pure JAX, jittable)."""
+        raise NotImplementedError
+
+    def check_params(self, params: TEnvParams) -> None:
+        """Raise ``ValueError`` naming the field and the value when ``params`` is out of range.
+
+        Called by ``jaxdqn.make`` on concrete (not traced) parameters, before any compilation.
+        """
+        steps = np.asarray(params.max_steps_in_episode)
+        if np.any(steps < 1):
+            raise ValueError(
+                f"{self.name}: max_steps_in_episode must be >= 1, got {params.max_steps_in_episode!r}"
+            )
+
+    def is_truncated(self, state: TEnvState, params: TEnvParams) -> jax.Array:
+        return state.time >= params.max_steps_in_episode
+
+    def reset(self, key: jax.Array, params: TEnvParams | None = None) -> tuple[jax.Array, TEnvState]:
+        if params is None:
+            params = self.default_params
+        return self.reset_env(key, params)
+
+    def step(
+        self,
+        key: jax.Array,
+        state: TEnvState,
+        action: jax.Array,
+        params: TEnvParams | None = None,
+    ) -> tuple[jax.Array, TEnvState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
+        """Step, truncate at the time limit, and reset from a fresh key when the episode ends.
+
+        ``terminated`` and ``truncated`` are exclusive: an episode that terminates on its last
+        allowed step is terminated, not truncated (its target must not bootstrap).
+        """
+        if params is None:
+            params = self.default_params
+        key_step, key_reset = jax.random.split(key)
+        obs_step, state_step, reward, terminated, info = self.step_env(
+            key_step, state, action, params
+        )
+        terminated = jnp.asarray(terminated, dtype=bool)
+        truncated = jnp.logical_and(self.is_truncated(state_step, params), ~terminated)
+        done = jnp.logical_or(terminated, truncated)
+        obs_reset, state_reset = self.reset_env(key_reset, params)
+        # The environment state is small; selecting between the two is cheaper than a cond.
+        state = jax.tree.map(lambda r, s: jnp.where(done, r, s), state_reset, state_step)
+        obs = jnp.where(done, obs_reset, obs_step)
+        info = {**info, "final_observation": obs_step}
+        return obs, state, jnp.asarray(reward, jnp.float32), terminated, truncated, info
