@@ -1,0 +1,1 @@
+"""Learners' building blocks: networks, the replay buffer, the DQN update, exploration."""

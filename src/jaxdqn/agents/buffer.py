@@ -1,0 +1,188 @@
+"""The replay buffer: one seed's transitions on the device, each observation stored once.
+
+Layout (per seed; the trainer vmaps it over seeds), with ``R`` rows and ``E`` environment
+copies:
+
+- ``obs [R, E, *obs_shape]``: row ``r`` holds the observation in which the action of
+  transition ``r`` was taken. The next observation of transition ``r`` is row ``r + 1`` —
+  stored once, as the next transition's observation.
+- ``action, reward, terminated, truncated [R, E]``.
+- On a truncation (time limit) the next row holds the *reset* observation of the new
+  episode, not the one the episode ended in, yet the target must bootstrap from the latter.
+  Those final observations go into a small second ring ``final_obs [F, E, *obs_shape]``
+  (``final_slot [R, E]`` points into it). Truncations are at least ``T`` steps apart
+  (``T`` = the time limit), so ``F = (R - 1) // T + 2`` slots always hold every live one:
+  the buffer costs ``(1 + 1/T)`` observations per transition instead of two.
+- Termination needs no next observation: its target does not bootstrap.
+
+Why not flashbax: its flat buffer (the natural choice, and as fast in our measurement, see
+``benchmarks/buffer_throughput.py``) pairs consecutive timesteps and has no place for the
+final observation of a truncated episode, so it must either treat truncation as
+termination (wrong targets) or store ``next_obs`` beside ``obs`` (twice the memory, the
+difference that matters for image observations).
+
+Writes of the ring rows use the trainer's unbatched step counter as the index (a
+``dynamic_update_slice``, not a scatter); only the final-observation ring has per-copy
+pointers.
+"""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+from flax import struct
+
+
+@struct.dataclass
+class ReplayBuffer:
+    obs: jax.Array  # [R, E, *obs_shape]
+    action: jax.Array  # [R, E] int32
+    reward: jax.Array  # [R, E] float32
+    terminated: jax.Array  # [R, E] bool
+    truncated: jax.Array  # [R, E] bool
+    final_slot: jax.Array  # [R, E] int32
+    final_obs: jax.Array  # [F, E, *obs_shape]
+    final_ptr: jax.Array  # [E] int32: the slot the next truncation writes
+
+
+@struct.dataclass
+class Batch:
+    obs: jax.Array  # [B, *obs_shape]
+    action: jax.Array  # [B] int32
+    returns: jax.Array  # [B] discounted n-step reward sum
+    discount: jax.Array  # [B] γ^k, 0 where the episode terminated within the n steps
+    next_obs: jax.Array  # [B, *obs_shape] observation to bootstrap from
+
+
+def buffer_rows(capacity: int, num_envs: int, n_steps: int) -> int:
+    """Ring rows for ``capacity`` usable transitions (per seed, summed over copies)."""
+    return -(-capacity // num_envs) + n_steps
+
+
+def final_slots(rows: int, time_limit: int | None) -> int:
+    """Slots of the final-observation ring; ``time_limit=None`` assumes any step may truncate."""
+    if time_limit is None or time_limit < 1:
+        return rows
+    return (rows - 1) // time_limit + 2
+
+
+def init(first_obs: jax.Array, rows: int, slots: int) -> ReplayBuffer:
+    """An empty buffer whose row 0 holds ``first_obs [E, *obs_shape]``."""
+    num_envs = first_obs.shape[0]
+    obs = jnp.zeros((rows, *first_obs.shape), first_obs.dtype).at[0].set(first_obs)
+    return ReplayBuffer(
+        obs=obs,
+        action=jnp.zeros((rows, num_envs), jnp.int32),
+        reward=jnp.zeros((rows, num_envs), jnp.float32),
+        terminated=jnp.zeros((rows, num_envs), bool),
+        truncated=jnp.zeros((rows, num_envs), bool),
+        final_slot=jnp.zeros((rows, num_envs), jnp.int32),
+        final_obs=jnp.zeros((slots, *first_obs.shape), first_obs.dtype),
+        final_ptr=jnp.zeros((num_envs,), jnp.int32),
+    )
+
+
+def add(
+    buffer: ReplayBuffer,
+    step: jax.Array,
+    action: jax.Array,
+    reward: jax.Array,
+    terminated: jax.Array,
+    truncated: jax.Array,
+    next_obs: jax.Array,
+    final_obs: jax.Array,
+) -> ReplayBuffer:
+    """Store transition ``step`` of every copy (arrays ``[E, ...]``).
+
+    ``next_obs`` is the observation the next action is taken in (after an automatic reset);
+    ``final_obs`` the one the step reached (before the reset).
+    """
+    rows = buffer.obs.shape[0]
+    slots = buffer.final_obs.shape[0]
+    row = step % rows
+    truncated = jnp.logical_and(truncated, ~terminated)
+    copies = jnp.arange(final_obs.shape[0])
+
+    def put(array, value, at):
+        return jax.lax.dynamic_update_index_in_dim(array, value.astype(array.dtype), at, 0)
+
+    return ReplayBuffer(
+        obs=put(buffer.obs, next_obs, (step + 1) % rows),
+        action=put(buffer.action, action, row),
+        reward=put(buffer.reward, reward, row),
+        terminated=put(buffer.terminated, terminated, row),
+        truncated=put(buffer.truncated, truncated, row),
+        final_slot=put(buffer.final_slot, buffer.final_ptr, row),
+        # Always written: until a truncation advances the pointer the slot is scratch.
+        final_obs=buffer.final_obs.at[buffer.final_ptr, copies].set(final_obs),
+        final_ptr=(buffer.final_ptr + truncated.astype(jnp.int32)) % slots,
+    )
+
+
+def num_sampleable(step: jax.Array, rows: int, n_steps: int) -> jax.Array:
+    """Rows (per copy) whose n-step transition is complete after transition ``step``."""
+    oldest = jnp.maximum(0, step + 2 - rows)
+    return jnp.maximum(0, step + 2 - n_steps - oldest)
+
+
+def _gather(
+    buffer: ReplayBuffer, start: jax.Array, copy: jax.Array, n_steps: int, gamma: jax.Array
+) -> Batch:
+    """The n-step transitions starting at rows ``start [B]`` of copies ``copy [B]``."""
+    rows = buffer.obs.shape[0]
+    offsets = jnp.arange(n_steps)
+    idx = (start[:, None] + offsets) % rows  # [B, n]
+    reward = buffer.reward[idx, copy[:, None]]
+    terminated = buffer.terminated[idx, copy[:, None]]
+    truncated = buffer.truncated[idx, copy[:, None]]
+    done = jnp.logical_or(terminated, truncated)
+    # Step j counts while no earlier step of the n ended the episode.
+    alive = jnp.concatenate(
+        [jnp.ones_like(done[:, :1]), jnp.cumprod(~done[:, :-1], axis=1).astype(bool)], axis=1
+    )
+    returns = jnp.sum(jnp.where(alive, reward * gamma ** offsets.astype(jnp.float32), 0.0), 1)
+    last = jnp.where(done.any(axis=1), jnp.argmax(done, axis=1), n_steps - 1)  # [B]
+    pick = jnp.arange(start.shape[0])
+    end_terminated = terminated[pick, last]
+    end_truncated = truncated[pick, last]
+    discount = jnp.where(end_terminated, 0.0, gamma ** (last + 1).astype(jnp.float32))
+    end_row = idx[pick, last]
+    following = buffer.obs[(end_row + 1) % rows, copy]
+    final = buffer.final_obs[buffer.final_slot[end_row, copy], copy]
+    mask = end_truncated.reshape((-1,) + (1,) * (following.ndim - 1))
+    return Batch(
+        obs=buffer.obs[start % rows, copy],
+        action=buffer.action[start % rows, copy],
+        returns=returns,
+        discount=discount,
+        next_obs=jnp.where(mask, final, following),
+    )
+
+
+def sample(
+    buffer: ReplayBuffer,
+    key: jax.Array,
+    step: jax.Array,
+    batch_size: int,
+    n_steps: int,
+    gamma: jax.Array,
+) -> Batch:
+    """``batch_size`` transitions drawn uniformly (with replacement) from the live ones."""
+    rows = buffer.obs.shape[0]
+    num_envs = buffer.obs.shape[1]
+    oldest = jnp.maximum(0, step + 2 - rows)
+    count = jnp.maximum(1, num_sampleable(step, rows, n_steps))
+    key_row, key_copy = jax.random.split(key)
+    start = oldest + jax.random.randint(key_row, (batch_size,), 0, count)
+    copy = jax.random.randint(key_copy, (batch_size,), 0, num_envs)
+    return _gather(buffer, start, copy, n_steps, gamma)
+
+
+def latest(buffer: ReplayBuffer, step: jax.Array, n_steps: int, gamma: jax.Array) -> Batch:
+    """Every live transition, oldest first: the batch when experience replay is off."""
+    rows, num_envs = buffer.obs.shape[:2]
+    usable = rows - n_steps
+    oldest = jnp.maximum(0, step + 2 - rows)
+    start = jnp.repeat(oldest + jnp.arange(usable), num_envs)
+    copy = jnp.tile(jnp.arange(num_envs), usable)
+    return _gather(buffer, start, copy, n_steps, gamma)

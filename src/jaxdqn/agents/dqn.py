@@ -1,0 +1,124 @@
+"""The DQN update: targets, loss, optimizer, exploration — pure functions of one seed."""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import optax
+from flax import struct
+
+from jaxdqn.agents.buffer import Batch
+from jaxdqn.config import DQNConfig
+
+
+@struct.dataclass
+class Hyper:
+    """The sweepable hyperparameters of one seed (float32 scalars; vmapped across a sweep)."""
+
+    learning_rate: jax.Array
+    gamma: jax.Array
+    tau: jax.Array
+    max_grad_norm: jax.Array
+    exploration_initial_eps: jax.Array
+    exploration_final_eps: jax.Array
+    exploration_fraction: jax.Array
+    epsilon_decay: jax.Array
+    temperature: jax.Array
+
+    @classmethod
+    def from_config(cls, config: DQNConfig, **overrides: Any) -> Hyper:
+        values = {name: getattr(config, name) for name in cls.__dataclass_fields__}
+        values.update(overrides)
+        return cls(**{k: jnp.asarray(v, jnp.float32) for k, v in values.items()})
+
+
+def make_optimizer(
+    config: DQNConfig, learning_rate: Any = None, max_grad_norm: Any = None
+) -> optax.GradientTransformation:
+    """Gradient-norm clipping then the optimizer.
+
+    Learning rate and clip norm are injected hyperparameters: ``init`` stores the values it
+    is built with in the optimizer state and ``update`` reads them from there, so each seed
+    of a sweep (built with its own traced values) carries its own.
+    """
+    learning_rate = config.learning_rate if learning_rate is None else learning_rate
+    max_grad_norm = config.max_grad_norm if max_grad_norm is None else max_grad_norm
+
+    def build(learning_rate: jax.Array, max_grad_norm: jax.Array) -> optax.GradientTransformation:
+        if config.optimizer == "adam":
+            inner = optax.adam(learning_rate, eps=config.adam_eps)
+        elif config.optimizer == "rmsprop":
+            inner = optax.rmsprop(learning_rate, eps=config.adam_eps)
+        else:
+            inner = optax.sgd(learning_rate)
+        return optax.chain(optax.clip_by_global_norm(max_grad_norm), inner)
+
+    return optax.inject_hyperparams(build)(learning_rate=learning_rate, max_grad_norm=max_grad_norm)
+
+
+def td_target(
+    batch: Batch,
+    next_q_target: jax.Array,
+    next_q_online: jax.Array | None,
+) -> jax.Array:
+    """``R + γ^k max_a Q⁻(s', a)``; double DQN evaluates the online argmax with ``Q⁻``.
+
+    ``batch.discount`` is 0 for terminated transitions (no bootstrap) and ``γ^k`` otherwise:
+    a truncated transition bootstraps from its final observation.
+    """
+    if next_q_online is None:
+        next_value = next_q_target.max(axis=-1)
+    else:
+        best = next_q_online.argmax(axis=-1)
+        next_value = jnp.take_along_axis(next_q_target, best[:, None], axis=-1)[:, 0]
+    return batch.returns + batch.discount * next_value
+
+
+def dqn_loss(
+    params: Any,
+    target_params: Any,
+    batch: Batch,
+    apply_fn: Callable[[Any, jax.Array], jax.Array],
+    config: DQNConfig,
+) -> tuple[jax.Array, jax.Array]:
+    """Loss of one batch and the mean Q of the taken actions (for logging)."""
+    q = apply_fn(params, batch.obs)
+    q_taken = jnp.take_along_axis(q, batch.action[:, None], axis=-1)[:, 0]
+    next_q_target = apply_fn(target_params, batch.next_obs)
+    next_q_online = apply_fn(params, batch.next_obs) if config.double_dqn else None
+    target = jax.lax.stop_gradient(td_target(batch, next_q_target, next_q_online))
+    if config.loss == "huber":
+        loss = optax.huber_loss(q_taken, target, delta=1.0).mean()
+    else:
+        loss = jnp.square(q_taken - target).mean()
+    return loss, q_taken.mean()
+
+
+def epsilon(
+    config: DQNConfig, hyper: Hyper, step: jax.Array, episodes_done: jax.Array
+) -> jax.Array:
+    """ε at vector step ``step`` (SB3's linear schedule) or after ``episodes_done`` episodes."""
+    start, end = hyper.exploration_initial_eps, hyper.exploration_final_eps
+    if config.exploration == "episode_decay":
+        decayed = start * hyper.epsilon_decay ** episodes_done.astype(jnp.float32)
+        return jnp.maximum(end, decayed)
+    progress = (step * config.num_envs).astype(jnp.float32) / config.total_timesteps
+    frac = progress / hyper.exploration_fraction
+    return jnp.where(frac <= 1.0, start + frac * (end - start), end)
+
+
+def select_actions(
+    config: DQNConfig, hyper: Hyper, key: jax.Array, q: jax.Array, eps: jax.Array
+) -> jax.Array:
+    """Actions for ``q [E, A]``: ε-greedy, or Boltzmann (softmax over Q / temperature)."""
+    if config.exploration == "boltzmann":
+        # Keras-RL's BoltzmannQPolicy clips Q / τ to [-500, 500] before the exponential.
+        logits = jnp.clip(q / hyper.temperature, -500.0, 500.0)
+        return jax.random.categorical(key, logits, axis=-1).astype(jnp.int32)
+    key_explore, key_action = jax.random.split(key)
+    explore = jax.random.uniform(key_explore, q.shape[:1]) < eps
+    random_action = jax.random.randint(key_action, q.shape[:1], 0, q.shape[-1])
+    return jnp.where(explore, random_action, q.argmax(axis=-1)).astype(jnp.int32)

@@ -1,0 +1,229 @@
+"""``DQNConfig``: every hyperparameter of a DQN run, typed, frozen and validated when made.
+
+Names and defaults follow Stable-Baselines3's ``DQN`` wherever it has the setting, so that
+``DQNConfig(total_timesteps=400_000)`` is the tank report's run (SB3 defaults). Counts are in
+environment steps summed over a seed's ``num_envs`` copies, as in SB3.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from typing import Any, Literal
+
+LossName = Literal["huber", "mse"]
+OptimizerName = Literal["adam", "rmsprop", "sgd"]
+ExplorationName = Literal["linear", "episode_decay", "boltzmann"]
+PrngName = Literal["threefry", "rbg", "unsafe_rbg"]
+
+#: Fields that do not change array shapes or the step schedule: ``jaxdqn.sweep`` varies them
+#: inside one compilation (one value per seed, vmapped). Every other field of a grid is run
+#: as a separate compilation.
+SWEEPABLE_FIELDS: tuple[str, ...] = (
+    "learning_rate",
+    "gamma",
+    "tau",
+    "max_grad_norm",
+    "exploration_initial_eps",
+    "exploration_final_eps",
+    "exploration_fraction",
+    "epsilon_decay",
+    "temperature",
+)
+
+
+@dataclasses.dataclass(frozen=True)
+class DQNConfig:
+    """A DQN run. Defaults are Stable-Baselines3's ``DQN`` defaults unless noted.
+
+    Schedule (environment steps, summed over the ``num_envs`` copies of one seed):
+      total_timesteps: length of the run.
+      num_envs: parallel environment copies per seed (each seed has its own).
+      learning_starts: steps collected before the first update.
+      train_freq: update every ``train_freq`` vector-environment steps.
+      gradient_steps: gradient updates each time.
+      target_update_interval: steps between target updates ``θ⁻ ← τθ + (1−τ)θ⁻``
+        (``tau=1`` is the hard copy every C steps; the Lunar Lander report's soft update at
+        every learning step is ``tau=1e-3, target_update_interval=train_freq``).
+
+    Learning:
+      learning_rate, optimizer ("adam" by default, as SB3), adam_eps, max_grad_norm (global
+      gradient-norm clip), loss ("huber" = SB3's smooth L1, or "mse" = mean squared error),
+      gamma, n_steps (n-step returns), double_dqn, dueling.
+
+    Replay:
+      buffer_size: transitions kept per seed (capped at ``total_timesteps``, which changes
+        nothing but memory). batch_size: transitions per update.
+      replay: ``False`` is the lecture's "ER off": the buffer holds only the latest
+        ``batch_size`` transitions and every update trains on exactly those.
+      target_network: ``False`` is "TN off": targets come from the online network.
+
+    Network:
+      net_arch: hidden layer sizes of the MLP (ReLU), SB3's ``[64, 64]``.
+      cnn_channels: conv layers (3×3, stride 2, ReLU) used automatically for image
+        observations (rank-3 observations, ``uint8`` scaled to [0, 1]) before ``net_arch``.
+
+    Exploration:
+      exploration: "linear" (SB3's schedule: ε from ``exploration_initial_eps`` to
+        ``exploration_final_eps`` over ``exploration_fraction`` of the run), "episode_decay"
+        (ε multiplied by ``epsilon_decay`` after every finished episode, floored at
+        ``exploration_final_eps``: the Lunar Lander report's 0.995 → 0.01), or "boltzmann"
+        (actions drawn from softmax(Q / ``temperature``), as Keras-RL's BoltzmannQPolicy).
+
+    Evaluation:
+      eval_freq: greedy evaluation every ``eval_freq`` steps (0: only at the end, through
+        ``jaxdqn.evaluate``); eval_episodes: episodes per evaluation.
+
+    Reproducibility:
+      seed_group_size: seeds are vmapped in groups of this fixed size (the last group
+        padded), so a seed's floating-point results do not depend on how many seeds run
+        beside it or on how many devices share them.
+      prng_impl: JAX PRNG implementation for the run's keys.
+    """
+
+    total_timesteps: int = 100_000
+    num_envs: int = 1
+    learning_rate: float = 1e-4
+    buffer_size: int = 1_000_000
+    learning_starts: int = 100
+    batch_size: int = 32
+    tau: float = 1.0
+    gamma: float = 0.99
+    train_freq: int = 4
+    gradient_steps: int = 1
+    target_update_interval: int = 10_000
+    exploration: ExplorationName = "linear"
+    exploration_fraction: float = 0.1
+    exploration_initial_eps: float = 1.0
+    exploration_final_eps: float = 0.05
+    epsilon_decay: float = 0.995
+    temperature: float = 1.0
+    max_grad_norm: float = 10.0
+    loss: LossName = "huber"
+    optimizer: OptimizerName = "adam"
+    adam_eps: float = 1e-8
+    double_dqn: bool = False
+    dueling: bool = False
+    n_steps: int = 1
+    net_arch: tuple[int, ...] = (64, 64)
+    cnn_channels: tuple[int, ...] = (16, 32)
+    replay: bool = True
+    target_network: bool = True
+    eval_freq: int = 0
+    eval_episodes: int = 10
+    seed_group_size: int = 8
+    prng_impl: PrngName = "threefry"
+
+    def __post_init__(self) -> None:
+        # Accept lists for the tuple fields (JSON and CLI give lists).
+        for name in ("net_arch", "cnn_channels"):
+            value = getattr(self, name)
+            if isinstance(value, list):
+                object.__setattr__(self, name, tuple(value))
+        self._validate()
+
+    def _validate(self) -> None:
+        def fail(name: str, why: str) -> None:
+            raise ValueError(f"DQNConfig.{name}={getattr(self, name)!r}: {why}")
+
+        for name, field in self.__dataclass_fields__.items():
+            value = getattr(self, name)
+            kind = field.type
+            if kind in ("int",) and (isinstance(value, bool) or not isinstance(value, int)):
+                fail(name, "must be an int")
+            if kind in ("float",):
+                if isinstance(value, bool) or not isinstance(value, int | float):
+                    fail(name, "must be a number")
+                if not math.isfinite(value):
+                    fail(name, "must be finite")
+            if kind in ("bool",) and not isinstance(value, bool):
+                fail(name, "must be True or False")
+        positive = (
+            "total_timesteps",
+            "num_envs",
+            "buffer_size",
+            "batch_size",
+            "train_freq",
+            "gradient_steps",
+            "target_update_interval",
+            "n_steps",
+            "eval_episodes",
+            "seed_group_size",
+        )
+        for name in positive:
+            if getattr(self, name) < 1:
+                fail(name, "must be >= 1")
+        for name in ("learning_starts", "eval_freq"):
+            if getattr(self, name) < 0:
+                fail(name, "must be >= 0")
+        if self.learning_rate <= 0:
+            fail("learning_rate", "must be > 0")
+        if not 0.0 <= self.gamma <= 1.0:
+            fail("gamma", "must be in [0, 1]")
+        if not 0.0 < self.tau <= 1.0:
+            fail("tau", "must be in (0, 1]")
+        for name in ("exploration_initial_eps", "exploration_final_eps"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                fail(name, "must be in [0, 1]")
+        if not 0.0 < self.exploration_fraction <= 1.0:
+            fail("exploration_fraction", "must be in (0, 1]")
+        if not 0.0 < self.epsilon_decay <= 1.0:
+            fail("epsilon_decay", "must be in (0, 1]")
+        if self.temperature <= 0:
+            fail("temperature", "must be > 0")
+        if self.max_grad_norm <= 0:
+            fail("max_grad_norm", "must be > 0")
+        if self.adam_eps <= 0:
+            fail("adam_eps", "must be > 0")
+        choices = {
+            "loss": ("huber", "mse"),
+            "optimizer": ("adam", "rmsprop", "sgd"),
+            "exploration": ("linear", "episode_decay", "boltzmann"),
+            "prng_impl": ("threefry", "rbg", "unsafe_rbg"),
+        }
+        for name, allowed in choices.items():
+            if getattr(self, name) not in allowed:
+                fail(name, f"must be one of {', '.join(allowed)}")
+        for name in ("net_arch", "cnn_channels"):
+            value = getattr(self, name)
+            if not isinstance(value, tuple) or not all(
+                isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in value
+            ):
+                fail(name, "must be a tuple of positive ints")
+        if self.total_timesteps < self.num_envs:
+            fail("total_timesteps", f"must be >= num_envs ({self.num_envs})")
+        if self.replay and self.buffer_size < self.batch_size:
+            fail("buffer_size", f"must be >= batch_size ({self.batch_size})")
+
+    # -- derived quantities (in vector-environment steps, "iterations") ----------------------
+
+    @property
+    def num_iterations(self) -> int:
+        """Vector-environment steps of the run: ``total_timesteps // num_envs``."""
+        return self.total_timesteps // self.num_envs
+
+    def replace(self, **changes: Any) -> DQNConfig:
+        unknown = sorted(set(changes) - set(self.__dataclass_fields__))
+        if unknown:
+            raise ValueError(
+                f"DQNConfig has no field(s) {', '.join(map(repr, unknown))}; "
+                f"fields: {', '.join(self.__dataclass_fields__)}"
+            )
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        out = dataclasses.asdict(self)
+        for name in ("net_arch", "cnn_channels"):
+            out[name] = list(out[name])
+        return out
+
+    def to_json(self) -> str:
+        return json.dumps(self.to_dict(), indent=2, sort_keys=True)
+
+    @classmethod
+    def from_dict(cls, data: dict[str, Any]) -> DQNConfig:
+        unknown = sorted(set(data) - set(cls.__dataclass_fields__))
+        if unknown:
+            raise ValueError(f"DQNConfig has no field(s) {', '.join(map(repr, unknown))}")
+        return cls(**data)

@@ -1,0 +1,227 @@
+"""``TrainResult``: what a run returns, and its directory format.
+
+A saved run is a directory of files that load without executing code (no pickle):
+
+- ``run.json``: environment id, seeds, the resolved ``DQNConfig``, wall time, format version;
+- ``versions.json``: Python, jax, flax, optax, gymnasium and jaxdqn versions;
+- ``metrics.npz``: every per-seed array (``numpy.load(..., allow_pickle=False)``);
+- ``params.msgpack``: the final network parameters of every seed (flax's msgpack);
+- ``manifest.json``: the SHA-256 of each file above, written last.
+
+Every file is written to a temporary name and renamed into place, so a crash never leaves a
+half-written file; ``load`` checks the manifest and names the file that is missing,
+truncated or changed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import io
+import json
+import os
+import platform
+import tempfile
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from jaxdqn.config import DQNConfig
+
+FORMAT_VERSION = 1
+_ARRAY_FIELDS = (
+    "seeds",
+    "episode_returns",
+    "episode_lengths",
+    "episode_end_steps",
+    "log_steps",
+    "loss",
+    "q_mean",
+    "epsilon",
+    "eval_steps",
+    "eval_episode_returns",
+    "diverged",
+    "diverged_step",
+)
+
+
+@dataclasses.dataclass
+class TrainResult:
+    """Per-seed results; every array has a leading seed axis ``[S, ...]``.
+
+    Episode arrays are padded with ``nan`` (returns) or ``-1`` (lengths, steps) after each
+    seed's last finished episode; ``episode_counts`` says how many are real.
+    """
+
+    env_id: str
+    config: DQNConfig
+    seeds: np.ndarray  # [S]
+    episode_returns: np.ndarray  # [S, max_episodes]
+    episode_lengths: np.ndarray  # [S, max_episodes]
+    episode_end_steps: np.ndarray  # [S, max_episodes] env step at which each episode ended
+    log_steps: np.ndarray  # [B] env step at the end of each log bin
+    loss: np.ndarray  # [S, B]
+    q_mean: np.ndarray  # [S, B]
+    epsilon: np.ndarray  # [S, B]
+    eval_steps: np.ndarray  # [E]
+    eval_episode_returns: np.ndarray  # [S, E, eval_episodes]
+    diverged: np.ndarray  # [S] bool
+    diverged_step: np.ndarray  # [S] env step of the first non-finite update, -1 if none
+    params: Any  # pytree, leaves [S, ...]
+    hyperparams: dict[str, np.ndarray]  # sweepable values per seed, [S]
+    wall_time: float = float("nan")
+
+    @property
+    def num_seeds(self) -> int:
+        return len(self.seeds)
+
+    @property
+    def eval_returns(self) -> np.ndarray:
+        """Mean greedy return of each in-loop evaluation, ``[S, E]``."""
+        if self.eval_episode_returns.size == 0:
+            return np.zeros((self.num_seeds, 0), np.float32)
+        return self.eval_episode_returns.mean(axis=-1)
+
+    @property
+    def episode_counts(self) -> np.ndarray:
+        return np.sum(self.episode_lengths >= 0, axis=1)
+
+    def select(self, rows: Any, config: DQNConfig | None = None) -> TrainResult:
+        """The result restricted to seed rows ``rows`` (a slice, mask or index array)."""
+        import jax
+
+        changes = {name: np.asarray(getattr(self, name))[rows] for name in _ARRAY_FIELDS}
+        changes["log_steps"] = self.log_steps
+        changes["eval_steps"] = self.eval_steps
+        changes["params"] = jax.tree.map(lambda x: np.asarray(x)[rows], self.params)
+        changes["hyperparams"] = {k: np.asarray(v)[rows] for k, v in self.hyperparams.items()}
+        out = dataclasses.replace(self, **changes)
+        # Trim episode padding that only the dropped seeds needed.
+        width = int(out.episode_counts.max(initial=0))
+        for name in ("episode_returns", "episode_lengths", "episode_end_steps"):
+            setattr(out, name, getattr(out, name)[:, :width])
+        if config is not None:
+            out.config = config
+        return out
+
+    # -- saving and loading --------------------------------------------------------------
+
+    def save(self, directory: str | os.PathLike) -> Path:
+        from flax import serialization
+
+        directory = Path(directory)
+        directory.mkdir(parents=True, exist_ok=True)
+        run = {
+            "format_version": FORMAT_VERSION,
+            "env_id": self.env_id,
+            "config": self.config.to_dict(),
+            "wall_time": self.wall_time,
+            "hyperparams": sorted(self.hyperparams),
+        }
+        arrays = {name: np.asarray(getattr(self, name)) for name in _ARRAY_FIELDS}
+        arrays |= {f"hyper_{k}": np.asarray(v) for k, v in self.hyperparams.items()}
+        buffer = io.BytesIO()
+        np.savez(buffer, **arrays)
+        files = {
+            "run.json": json.dumps(run, indent=2, sort_keys=True).encode(),
+            "versions.json": json.dumps(library_versions(), indent=2, sort_keys=True).encode(),
+            "metrics.npz": buffer.getvalue(),
+            "params.msgpack": serialization.msgpack_serialize(_to_numpy(self.params)),
+        }
+        for name, data in files.items():
+            atomic_write(directory / name, data)
+        manifest = {name: hashlib.sha256(data).hexdigest() for name, data in files.items()}
+        atomic_write(directory / "manifest.json", json.dumps(manifest, indent=2).encode())
+        return directory
+
+    @classmethod
+    def load(cls, directory: str | os.PathLike) -> TrainResult:
+        from flax import serialization
+
+        directory = Path(directory)
+        manifest_path = directory / "manifest.json"
+        manifest = _read_json(manifest_path)
+        contents: dict[str, bytes] = {}
+        for name in ("run.json", "versions.json", "metrics.npz", "params.msgpack"):
+            path = directory / name
+            if name not in manifest:
+                raise ValueError(f"{manifest_path}: lists no {name}; not a jaxdqn result")
+            if not path.is_file():
+                raise ValueError(f"{path}: missing")
+            data = path.read_bytes()
+            if hashlib.sha256(data).hexdigest() != manifest[name]:
+                raise ValueError(f"{path}: truncated or modified (SHA-256 differs from the manifest)")
+            contents[name] = data
+        run = _parse_json(directory / "run.json", contents["run.json"])
+        if run.get("format_version") != FORMAT_VERSION:
+            raise ValueError(
+                f"{directory / 'run.json'}: format_version {run.get('format_version')!r}, "
+                f"expected {FORMAT_VERSION}"
+            )
+        try:
+            with np.load(io.BytesIO(contents["metrics.npz"]), allow_pickle=False) as npz:
+                arrays = {k: npz[k] for k in npz.files}
+        except Exception as error:  # noqa: BLE001 - any decoder failure names the file
+            raise ValueError(f"{directory / 'metrics.npz'}: unreadable ({error})") from error
+        try:
+            params = serialization.msgpack_restore(contents["params.msgpack"])
+        except Exception as error:  # noqa: BLE001
+            raise ValueError(f"{directory / 'params.msgpack'}: unreadable ({error})") from error
+        missing = [n for n in _ARRAY_FIELDS if n not in arrays]
+        if missing:
+            raise ValueError(f"{directory / 'metrics.npz'}: lacks {', '.join(missing)}")
+        return cls(
+            env_id=run["env_id"],
+            config=DQNConfig.from_dict(run["config"]),
+            params=params,
+            hyperparams={k: arrays[f"hyper_{k}"] for k in run.get("hyperparams", [])},
+            wall_time=float(run.get("wall_time", float("nan"))),
+            **{name: arrays[name] for name in _ARRAY_FIELDS},
+        )
+
+
+def _to_numpy(tree: Any) -> Any:
+    import jax
+
+    return jax.tree.map(np.asarray, tree)
+
+
+def _read_json(path: Path) -> Any:
+    if not path.is_file():
+        raise ValueError(f"{path}: missing; not a saved jaxdqn run")
+    return _parse_json(path, path.read_bytes())
+
+
+def _parse_json(path: Path, data: bytes) -> Any:
+    try:
+        return json.loads(data)
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
+        raise ValueError(f"{path}: not valid JSON ({error})") from error
+
+
+def atomic_write(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same directory."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def library_versions() -> dict[str, str]:
+    versions = {"python": platform.python_version(), "platform": platform.platform()}
+    for package in ("jaxdqn", "jax", "jaxlib", "flax", "optax", "chex", "gymnasium", "numpy"):
+        try:
+            versions[package] = metadata.version(package)
+        except metadata.PackageNotFoundError:
+            versions[package] = "not installed"
+    return versions
