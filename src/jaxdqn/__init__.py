@@ -1,20 +1,35 @@
 """jaxdqn: whole DQN training runs, jitted and vmapped over many seeds."""
 
+# First, before anything can start JAX's backend: one CPU device per core (see devices.py).
+from jaxdqn.devices import configure_cpu_devices, device_status
+
+configure_cpu_devices()
+
+# ruff: noqa: E402
+
 from jaxdqn.config import SWEEPABLE_FIELDS, DQNConfig
 from jaxdqn.envs import ENV_IDS, make
+from jaxdqn.envs.gym_adapter import GymnasiumEnv, JaxVectorEnv, register_gymnasium_envs
 from jaxdqn.results import TrainResult
-from jaxdqn.train import evaluate, sweep, train
+from jaxdqn.train import evaluate, q_values, sweep, train
 
 __version__ = "0.1.0"
+
+register_gymnasium_envs()  # gymnasium.make("jaxdqn/<id>") for every id in ENV_IDS
 
 __all__ = [
     "ENV_IDS",
     "SWEEPABLE_FIELDS",
     "DQNConfig",
+    "GymnasiumEnv",
+    "JaxVectorEnv",
     "TrainResult",
     "__version__",
+    "configure_cpu_devices",
+    "device_status",
     "evaluate",
     "make",
+    "q_values",
     "sweep",
     "train",
 ]

@@ -11,7 +11,6 @@ from __future__ import annotations
 import io
 import json
 import shutil
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -46,7 +45,9 @@ def save(
     target.mkdir()
     leaves = jax.tree.leaves(jax.device_get(state))
     with ocp.StandardCheckpointer() as checkpointer:
-        checkpointer.save(target / "state", {f"leaf_{i:05d}": np.asarray(x) for i, x in enumerate(leaves)})
+        # orbax refuses empty arrays; restore rebuilds them from the reference shapes.
+        arrays = {f"leaf_{i:05d}": np.asarray(x) for i, x in enumerate(leaves) if np.size(x)}
+        checkpointer.save(target / "state", arrays)
         checkpointer.wait_until_finished()
     buffer = io.BytesIO()
     np.savez(buffer, **history)
@@ -63,11 +64,12 @@ def restore(
     config: DQNConfig,
     env_id: str,
     seeds: np.ndarray,
-    make_state: Callable[[], Any],
+    reference: Any,
 ) -> tuple[Any, int, dict[str, np.ndarray]] | None:
     """``(state, step, history)`` from the newest checkpoint, or ``None`` if there is none.
 
-    Refuses (``ValueError``) a checkpoint of a different run: config, environment or seeds.
+    ``reference`` is the state's pytree of shapes (``jax.ShapeDtypeStruct``). Refuses
+    (``ValueError``) a checkpoint of a different run: config, environment or seeds.
     """
     import orbax.checkpoint as ocp
 
@@ -87,17 +89,22 @@ def restore(
                 "use a fresh checkpoint directory or the same settings"
             )
     target = directory / latest["checkpoint"]
-    reference = jax.eval_shape(make_state)
     leaves, treedef = jax.tree.flatten(reference)
     abstract = {
-        f"leaf_{i:05d}": jax.ShapeDtypeStruct(x.shape, x.dtype) for i, x in enumerate(leaves)
+        f"leaf_{i:05d}": jax.ShapeDtypeStruct(x.shape, x.dtype)
+        for i, x in enumerate(leaves)
+        if np.prod(x.shape)
     }
     try:
         with ocp.StandardCheckpointer() as checkpointer:
             restored = checkpointer.restore(target / "state", abstract)
         with np.load(target / "history.npz", allow_pickle=False) as npz:
             history = {k: npz[k] for k in npz.files}
-    except Exception as error:  # noqa: BLE001 - any loader failure names the checkpoint
+    except Exception as error:
         raise ValueError(f"{target}: unreadable checkpoint ({error})") from error
-    state = jax.tree.unflatten(treedef, [np.asarray(restored[f"leaf_{i:05d}"]) for i in range(len(leaves))])
+    arrays = [
+        np.asarray(restored[f"leaf_{i:05d}"]) if np.prod(x.shape) else np.zeros(x.shape, x.dtype)
+        for i, x in enumerate(leaves)
+    ]
+    state = jax.tree.unflatten(treedef, arrays)
     return state, int(latest["step"]), history

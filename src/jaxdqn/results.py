@@ -152,7 +152,9 @@ class TrainResult:
                 raise ValueError(f"{path}: missing")
             data = path.read_bytes()
             if hashlib.sha256(data).hexdigest() != manifest[name]:
-                raise ValueError(f"{path}: truncated or modified (SHA-256 differs from the manifest)")
+                raise ValueError(
+                    f"{path}: truncated or modified (SHA-256 differs from the manifest)"
+                )
             contents[name] = data
         run = _parse_json(directory / "run.json", contents["run.json"])
         if run.get("format_version") != FORMAT_VERSION:
@@ -163,11 +165,11 @@ class TrainResult:
         try:
             with np.load(io.BytesIO(contents["metrics.npz"]), allow_pickle=False) as npz:
                 arrays = {k: npz[k] for k in npz.files}
-        except Exception as error:  # noqa: BLE001 - any decoder failure names the file
+        except Exception as error:
             raise ValueError(f"{directory / 'metrics.npz'}: unreadable ({error})") from error
         try:
             params = serialization.msgpack_restore(contents["params.msgpack"])
-        except Exception as error:  # noqa: BLE001
+        except Exception as error:
             raise ValueError(f"{directory / 'params.msgpack'}: unreadable ({error})") from error
         missing = [n for n in _ARRAY_FIELDS if n not in arrays]
         if missing:

@@ -24,9 +24,9 @@ import os
 import sys
 import time
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
-import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -101,7 +101,9 @@ def resolve_env(env: Any) -> tuple[str, Any, Any]:
     for method in ("reset", "step", "num_actions", "observation_space"):
         if not hasattr(environment, method):
             raise ValueError(f"env {environment!r} lacks {method!r}: not a gymnax-protocol env")
-    name = getattr(environment, "id", "") or getattr(environment, "name", type(environment).__name__)
+    name = getattr(environment, "id", "") or getattr(
+        environment, "name", type(environment).__name__
+    )
     return str(name), environment, params
 
 
@@ -113,8 +115,12 @@ def resolve_seeds(seeds: int | Sequence[int]) -> np.ndarray:
             raise ValueError(f"seeds must be >= 1, got {seeds}")
         return np.arange(int(seeds), dtype=np.int64)
     values = list(seeds)
-    if not values or not all(isinstance(s, int | np.integer) and not isinstance(s, bool) for s in values):
-        raise ValueError(f"seeds must be a positive count or a non-empty list of ints, got {seeds!r}")
+    if not values or not all(
+        isinstance(s, int | np.integer) and not isinstance(s, bool) for s in values
+    ):
+        raise ValueError(
+            f"seeds must be a positive count or a non-empty list of ints, got {seeds!r}"
+        )
     if any(s < 0 or s >= 2**31 for s in values):
         raise ValueError(f"seeds must lie in [0, 2**31), got {values}")
     if len(set(values)) != len(values):
@@ -253,7 +259,9 @@ def _select(pred: jax.Array, on_true: Any, on_false: Any) -> Any:
     return jax.tree.map(lambda a, b: jnp.where(pred, a, b), on_true, on_false)
 
 
-def _learn(plan: Plan, state: RunnerState, key: jax.Array, t: jax.Array) -> tuple[RunnerState, jax.Array, jax.Array]:
+def _learn(
+    plan: Plan, state: RunnerState, key: jax.Array, t: jax.Array
+) -> tuple[RunnerState, jax.Array, jax.Array]:
     """``gradient_steps`` updates; a non-finite update freezes the seed and marks it diverged."""
     c = plan.config
     apply_fn = plan.network.apply
@@ -262,7 +270,9 @@ def _learn(plan: Plan, state: RunnerState, key: jax.Array, t: jax.Array) -> tupl
     def gradient_step(carry, step_key):
         params, opt_state, diverged, diverged_step = carry
         if c.replay:
-            batch = replay.sample(state.buffer, step_key, t, plan.batch_size, c.n_steps, state.hyper.gamma)
+            batch = replay.sample(
+                state.buffer, step_key, t, plan.batch_size, c.n_steps, state.hyper.gamma
+            )
         else:
             batch = replay.latest(state.buffer, t, c.n_steps, state.hyper.gamma)
         target_params = state.target_params if c.target_network else params
@@ -294,7 +304,9 @@ def _learn(plan: Plan, state: RunnerState, key: jax.Array, t: jax.Array) -> tupl
     return state, loss.mean(), q_mean.mean()
 
 
-def greedy_returns(plan: Plan, params: Any, env_params: Any, key: jax.Array, episodes: int) -> jax.Array:
+def greedy_returns(
+    plan: Plan, params: Any, env_params: Any, key: jax.Array, episodes: int
+) -> jax.Array:
     """Undiscounted returns ``[episodes]`` of the greedy policy, one episode per copy."""
     apply_fn = plan.network.apply
     env = plan.env
@@ -360,7 +372,9 @@ def iteration(plan: Plan, state: RunnerState, t: jax.Array) -> tuple[RunnerState
     enough = replay.num_sampleable(t, plan.rows, c.n_steps) >= (
         1 if c.replay else plan.rows - c.n_steps
     )
-    learn_now = ((t + 1) * c.num_envs > c.learning_starts) & ((t + 1) % plan.train_every == 0) & enough
+    learn_now = (
+        ((t + 1) * c.num_envs > c.learning_starts) & ((t + 1) % plan.train_every == 0) & enough
+    )
 
     def learn(s):
         s, loss, q_mean = _learn(plan, s, key_learn, t)
@@ -373,14 +387,18 @@ def iteration(plan: Plan, state: RunnerState, t: jax.Array) -> tuple[RunnerState
     log = log.replace(loss=loss, q_mean=q_mean)
 
     if c.target_network:
+
         def update_target(s):
             tau = s.hyper.tau
-            target = jax.tree.map(lambda p, q_: tau * p + (1.0 - tau) * q_, s.params, s.target_params)
+            target = jax.tree.map(
+                lambda p, q_: tau * p + (1.0 - tau) * q_, s.params, s.target_params
+            )
             return s.replace(target_params=target)
 
         state = jax.lax.cond((t + 1) % plan.target_every == 0, update_target, lambda s: s, state)
 
     if plan.eval_every:
+
         def evaluate_now(s):
             index = (t + 1) // plan.eval_every - 1
             key_eval = jax.random.fold_in(_seed_key(plan, s.seed, _STREAM_EVAL), index)
@@ -414,46 +432,106 @@ def _group_chunk(plan: Plan, length: int) -> Callable:
 class Runner:
     """Compiled pieces of one run over a mesh of devices.
 
-    State arrays carry a leading axis of groups ``[num_groups, G, ...]`` sharded over the
-    mesh's ``"seeds"`` axis; each device maps over its groups and vmaps within each.
+    State arrays carry a leading axis of groups ``[num_groups, G, ...]``, laid out as global
+    arrays with ``NamedSharding(mesh, P("seeds"))``: each device holds a contiguous block of
+    groups, maps over them and vmaps within each.
+
+    Each device runs the *single-device* program on its own block (dispatched
+    asynchronously from one thread per device, so the devices work at once) rather than one
+    SPMD program partitioned by ``shard_map``: measured here, the partitioned program fuses
+    differently from the one-device program and its results differed in the last bit, which
+    would make a seed's numbers depend on the device count. One program for every device
+    count keeps them bit-identical. Under ``jax.distributed`` each process drives its own
+    (addressable) devices.
     """
 
     def __init__(self, plan: Plan, mesh: Mesh):
         self.plan = plan
         self.mesh = mesh
         self.sharding = NamedSharding(mesh, P("seeds"))
+        self.devices = [
+            d for d in mesh.devices.reshape(-1) if d.process_index == jax.process_index()
+        ]
         self._chunks: dict[int, Callable] = {}
 
         def init_groups(seeds, hyper, env_params):
             per_group = jax.vmap(lambda s, h, e: init_seed(plan, s, h, e))
             return jax.lax.map(lambda args: per_group(*args), (seeds, hyper, env_params))
 
-        self._init = jax.jit(
-            jax.shard_map(init_groups, mesh=mesh, in_specs=P("seeds"), out_specs=P("seeds"), check_vma=False),
-        )
+        self._init = jax.jit(init_groups)
+
+    # -- moving between the global arrays and each device's block ----------------------
+
+    def local_blocks(self, tree: Any) -> list[Any]:
+        """A global (sharded) pytree as one pytree per local device."""
+        leaves, treedef = jax.tree.flatten(tree)
+        blocks: list[list[jax.Array]] = [[] for _ in self.devices]
+        for leaf in leaves:
+            shards = {shard.device: shard.data for shard in leaf.addressable_shards}
+            for i, device in enumerate(self.devices):
+                blocks[i].append(shards[device])
+        return [jax.tree.unflatten(treedef, block) for block in blocks]
+
+    def global_array(self, blocks: list[Any]) -> Any:
+        """Per-device pytrees back into global arrays sharded over the mesh."""
+        treedef = jax.tree.structure(blocks[0])
+        per_device = [jax.tree.leaves(block) for block in blocks]
+        num_blocks = self.mesh.devices.size
+        leaves = []
+        for parts in zip(*per_device, strict=True):
+            shape = (parts[0].shape[0] * num_blocks, *parts[0].shape[1:])
+            leaves.append(
+                jax.make_array_from_single_device_arrays(shape, self.sharding, list(parts))
+            )
+        return jax.tree.unflatten(treedef, leaves)
+
+    def _on_each_device(self, fn: Callable, blocks: list[tuple]) -> list[Any]:
+        if len(blocks) == 1:
+            return [fn(*blocks[0])]
+        with ThreadPoolExecutor(len(blocks)) as pool:
+            return list(pool.map(lambda args: fn(*args), blocks))
+
+    # -- the run ------------------------------------------------------------------------
+
+    def put(self, tree: Any) -> Any:
+        """Host arrays ``[num_groups, ...]`` onto the mesh."""
+        return jax.device_put(tree, self.sharding)
 
     def init(self, seeds: np.ndarray, hyper: Hyper, env_params: Any) -> RunnerState:
-        args = jax.device_put((seeds, hyper, env_params), self.sharding)
-        return self._init(*args)
+        blocks = self.local_blocks(self.put((seeds, hyper, env_params)))
+        return self.global_array(self._on_each_device(self._init, [tuple(b) for b in blocks]))
 
-    def chunk(self, length: int) -> Callable:
+    def abstract_state(self, seeds: np.ndarray, hyper: Hyper, env_params: Any) -> Any:
+        """Shapes and dtypes of the global state ``init`` would make."""
+        per_device = len(seeds) // self.mesh.devices.size
+        cut = jax.tree.map(lambda x: np.asarray(x)[:per_device], (seeds, hyper, env_params))
+        shapes = jax.eval_shape(self._init, *cut)
+        scale = self.mesh.devices.size
+        return jax.tree.map(
+            lambda x: jax.ShapeDtypeStruct((x.shape[0] * scale, *x.shape[1:]), x.dtype), shapes
+        )
+
+    def run_chunk(self, state: RunnerState, t0: int, length: int) -> tuple[RunnerState, StepLog]:
+        """``length`` steps from step ``t0`` on every device; the old state is donated."""
         if length not in self._chunks:
             group_run = _group_chunk(self.plan, length)
 
-            def run_groups(state, t0):
-                return jax.lax.map(lambda s: group_run(s, t0), state)
+            def run_groups(block, t):
+                return jax.lax.map(lambda g: group_run(g, t), block)
 
-            self._chunks[length] = jax.jit(
-                jax.shard_map(
-                    run_groups,
-                    mesh=self.mesh,
-                    in_specs=(P("seeds"), P()),
-                    out_specs=(P("seeds"), P("seeds")),
-                    check_vma=False,
-                ),
-                donate_argnums=0,
-            )
-        return self._chunks[length]
+            self._chunks[length] = jax.jit(run_groups, donate_argnums=0)
+        fn = self._chunks[length]
+        blocks = self.local_blocks(state)
+        outs = self._on_each_device(
+            fn,
+            [
+                (block, jax.device_put(jnp.int32(t0), device))
+                for block, device in zip(blocks, self.devices, strict=True)
+            ],
+        )
+        new_state = self.global_array([o[0] for o in outs])
+        logs = self.global_array([o[1] for o in outs])
+        return new_state, logs
 
 
 def _chunk_length(iterations: int, target: int) -> int:
@@ -639,10 +717,14 @@ def _check_memory(plan: Plan, num_padded: int, env_params: Any, mesh: Mesh) -> N
     if per_place * 1.25 > available:
         buffer_shape = jax.eval_shape(
             lambda: replay.init(
-                jnp.zeros((plan.config.num_envs, *plan.obs_shape), plan.obs_dtype), plan.rows, plan.slots
+                jnp.zeros((plan.config.num_envs, *plan.obs_shape), plan.obs_dtype),
+                plan.rows,
+                plan.slots,
             )
         )
-        buffer_bytes = sum(math.prod(x.shape) * x.dtype.itemsize for x in jax.tree.leaves(buffer_shape))
+        buffer_bytes = sum(
+            math.prod(x.shape) * x.dtype.itemsize for x in jax.tree.leaves(buffer_shape)
+        )
         raise MemoryError(
             f"this run needs about {per_place / 2**30:.2f} GiB per device "
             f"({num_padded} seeds × {needed / num_padded / 2**20:.1f} MiB, of which the replay "
@@ -662,6 +744,7 @@ def train(
     progress: bool = True,
     checkpoint_dir: str | os.PathLike | None = None,
     resume: bool = False,
+    callback: Callable[[int], None] | None = None,
 ) -> TrainResult:
     """Train one DQN per seed, all seeds in one jitted computation; see the README.
 
@@ -689,6 +772,7 @@ def train(
         progress=progress,
         checkpoint_dir=checkpoint_dir,
         resume=resume,
+        callback=callback,
     )
 
 
@@ -704,6 +788,7 @@ def _run(
     progress: bool = True,
     checkpoint_dir: str | os.PathLike | None = None,
     resume: bool = False,
+    callback: Callable[[int], None] | None = None,
 ) -> TrainResult:
     """``train`` for rows ``seed_values`` (a sweep repeats seeds across grid points)."""
     if not isinstance(config, DQNConfig):
@@ -715,12 +800,19 @@ def _run(
     group = config.seed_group_size
     iterations = config.num_iterations
 
-    hyper_values = {name: np.full(num_seeds, getattr(config, name), np.float32) for name in Hyper.__dataclass_fields__}
+    hyper_values = {
+        name: np.full(num_seeds, getattr(config, name), np.float32)
+        for name in Hyper.__dataclass_fields__
+    }
     if hyper_overrides:
         hyper_values.update({k: np.asarray(v, np.float32) for k, v in hyper_overrides.items()})
     per_seed_env = jax.tree.map(
         lambda x: np.broadcast_to(np.asarray(x), (num_seeds, *np.shape(x))), env_params
     )
+    # Never more devices than groups: a device would only compute padding.
+    num_groups = -(-num_seeds // group)
+    if mesh.devices.size > num_groups:
+        mesh = Mesh(mesh.devices.reshape(-1)[:num_groups], ("seeds",))
     padded_seeds = _pad_to_groups(seed_values, group, mesh.devices.size)
     num_padded = len(padded_seeds)
     if num_padded != num_seeds and progress:
@@ -748,11 +840,12 @@ def _run(
     t = 0
     state = None
     if checkpoint_dir is not None and resume:
-        restored = ckpt.restore(checkpoint_dir, config, env_id, seed_values, lambda: runner.init(*grouped_args))
+        abstract = runner.abstract_state(*grouped_args)
+        restored = ckpt.restore(checkpoint_dir, config, env_id, seed_values, abstract)
         if restored is not None:
             state, t, history_data = restored
             history.restore(history_data)
-            state = jax.device_put(state, runner.sharding)
+            state = runner.put(state)
     if state is None:
         state = runner.init(*grouped_args)
 
@@ -763,7 +856,7 @@ def _run(
     try:
         while t < iterations:
             steps = min(length, iterations - t)
-            state, logs = runner.chunk(steps)(state, jnp.int32(t))
+            state, logs = runner.run_chunk(state, t, steps)
             try:
                 host_logs = jax.device_get(logs)
             except KeyboardInterrupt:
@@ -777,6 +870,8 @@ def _run(
                 ckpt.save(checkpoint_dir, state, t, history.state(), config, env_id, seed_values)
             if interrupted:
                 raise KeyboardInterrupt
+            if callback is not None:
+                callback(t * config.num_envs)
     except KeyboardInterrupt:
         bar.close()
         where = f"; resume with resume=True from {checkpoint_dir}" if checkpoint_dir else ""
@@ -828,7 +923,9 @@ def _logs_to_seeds(logs: StepLog, num_seeds: int) -> StepLog:
     return jax.tree.map(reorder, logs)
 
 
-def evaluate(result: TrainResult, env: Any = None, episodes: int = 10, *, seed_offset: int = 0) -> np.ndarray:
+def evaluate(
+    result: TrainResult, env: Any = None, episodes: int = 10, *, seed_offset: int = 0
+) -> np.ndarray:
     """Greedy returns ``[seeds, episodes]`` of every seed's final network.
 
     ``env`` defaults to the result's own environment id. Episodes are drawn from each seed's
@@ -852,6 +949,15 @@ def evaluate(result: TrainResult, env: Any = None, episodes: int = 10, *, seed_o
         return jax.vmap(one)(params, seeds)
 
     return np.asarray(run(result.params, jnp.asarray(result.seeds, jnp.int32)))
+
+
+def q_values(result: TrainResult, obs: Any, env: Any = None) -> np.ndarray:
+    """Every seed's final ``Q(obs)``: ``obs [..., *obs_shape] -> [S, ..., num_actions]``."""
+    _, environment, env_params = resolve_env(result.env_id if env is None else env)
+    plan = make_plan(result.config, environment, env_params)
+    obs = jnp.asarray(obs)
+    fn = jax.jit(jax.vmap(plan.network.apply, in_axes=(0, None)))
+    return np.asarray(fn(result.params, obs))
 
 
 def sweep(
@@ -902,8 +1008,15 @@ def sweep(
         result = _run(base, env, all_seeds, hyper, **train_kwargs)
         for k, point in enumerate(points):
             rows = slice(k * len(seed_values), (k + 1) * len(seed_values))
-            setting = dict(zip(separate, structural, strict=True)) | dict(zip(vmapped, point, strict=True))
-            out.append((setting, result.select(rows, config=base.replace(**dict(zip(vmapped, point, strict=True))))))
+            setting = dict(zip(separate, structural, strict=True)) | dict(
+                zip(vmapped, point, strict=True)
+            )
+            out.append(
+                (
+                    setting,
+                    result.select(
+                        rows, config=base.replace(**dict(zip(vmapped, point, strict=True)))
+                    ),
+                )
+            )
     return out
-
-

@@ -164,7 +164,9 @@ class Environment(Generic[TEnvState, TEnvParams]):
     def is_truncated(self, state: TEnvState, params: TEnvParams) -> jax.Array:
         return state.time >= params.max_steps_in_episode
 
-    def reset(self, key: jax.Array, params: TEnvParams | None = None) -> tuple[jax.Array, TEnvState]:
+    def reset(
+        self, key: jax.Array, params: TEnvParams | None = None
+    ) -> tuple[jax.Array, TEnvState]:
         if params is None:
             params = self.default_params
         return self.reset_env(key, params)

@@ -1,0 +1,70 @@
+"""One JAX CPU device per core, set before JAX's CPU backend starts.
+
+XLA runs one jitted CPU computation on one core, whatever its batch: measured here, a
+vmapped DQN update over 64 seeds ran no faster than one seed, while the same seeds sharded
+over two host devices ran twice as fast. So jaxdqn asks for one CPU device per core when it
+is imported, which works only before JAX has run anything.
+
+Choose with the environment variable ``JAXDQN_CPU_DEVICES`` (a count, or ``0`` to leave
+JAX's default of one device), or call ``configure_cpu_devices(n)`` yourself right after
+``import jax``. An ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` already in the
+environment is respected.
+"""
+
+from __future__ import annotations
+
+import os
+import warnings
+
+import jax
+
+_FLAG = "--xla_force_host_platform_device_count"
+_status: dict[str, object] = {"requested": None, "applied": False, "reason": "not configured"}
+
+
+def _requested_count() -> int | None:
+    text = os.environ.get("JAXDQN_CPU_DEVICES")
+    if text is not None:
+        try:
+            count = int(text)
+        except ValueError:
+            raise ValueError(f"JAXDQN_CPU_DEVICES={text!r}: must be an integer") from None
+        if count < 0:
+            raise ValueError(f"JAXDQN_CPU_DEVICES={text!r}: must be >= 0")
+        return count or None
+    if _FLAG in os.environ.get("XLA_FLAGS", ""):
+        return None
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+
+
+def configure_cpu_devices(count: int | None = None, *, quiet: bool = False) -> bool:
+    """Ask JAX for ``count`` CPU devices (default: one per available core).
+
+    Returns whether it took effect. When JAX's backend has already started, it cannot, and
+    this says so once (unless ``quiet``) and leaves the device count as it is.
+    """
+    count = _requested_count() if count is None else count
+    _status["requested"] = count
+    if count is None or count < 1:
+        _status.update(applied=False, reason="left to JAX (XLA_FLAGS or JAXDQN_CPU_DEVICES=0)")
+        return False
+    try:
+        jax.config.update("jax_num_cpu_devices", int(count))
+    except RuntimeError:
+        _status.update(applied=False, reason="JAX had already started")
+        if not quiet and count > 1:
+            warnings.warn(
+                f"jaxdqn: JAX was already running, so it stays on its current CPU devices "
+                f"instead of {count} (one per core). Import jaxdqn before running any JAX "
+                f"code, or set XLA_FLAGS={_FLAG}={count}, to use every core.",
+                RuntimeWarning,
+                stacklevel=3,
+            )
+        return False
+    _status.update(applied=True, reason=f"{count} CPU devices requested")
+    return True
+
+
+def device_status() -> dict[str, object]:
+    """What ``configure_cpu_devices`` did, and the devices JAX now has."""
+    return {**_status, "devices": [str(d) for d in jax.devices()]}
