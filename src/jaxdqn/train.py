@@ -815,7 +815,7 @@ def _run(
         mesh = Mesh(mesh.devices.reshape(-1)[:num_groups], ("seeds",))
     padded_seeds = _pad_to_groups(seed_values, group, mesh.devices.size)
     num_padded = len(padded_seeds)
-    if num_padded != num_seeds and progress:
+    if num_padded != num_seeds:
         print(
             f"jaxdqn: {num_seeds} seeds padded to {num_padded} "
             f"(groups of {group} × {mesh.devices.size} device(s)); the padding is dropped",

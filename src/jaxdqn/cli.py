@@ -1,0 +1,275 @@
+"""The ``jaxdqn`` command line: ``jaxdqn train`` and ``jaxdqn show``.
+
+``jaxdqn train --env Tank-v0 --seeds 64 --total-timesteps 400000 --out runs/tank`` trains
+every seed in one jitted computation and writes the run directory (see ``results.py``) plus
+``episodes.csv`` (one row per finished episode of every seed) and ``summary.md``. Every
+``DQNConfig`` field is an option under its own name (``--learning_rate`` or
+``--learning-rate``).
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import shutil
+import sys
+import typing
+from pathlib import Path
+
+from jaxdqn.config import DQNConfig
+
+
+def _field_parser(field: dataclasses.Field, default: object):
+    kind = str(field.type)
+
+    def parse(text: str):
+        if kind == "bool":
+            lowered = text.lower()
+            if lowered in ("1", "true", "yes", "on"):
+                return True
+            if lowered in ("0", "false", "no", "off"):
+                return False
+            raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
+        if kind == "int":
+            return int(text)
+        if kind == "float":
+            return float(text)
+        if kind.startswith("tuple"):
+            try:
+                return tuple(int(x) for x in text.split(",") if x.strip())
+            except ValueError:
+                raise argparse.ArgumentTypeError(
+                    f"expected comma-separated ints, got {text!r}"
+                ) from None
+        return text
+
+    return parse
+
+
+def _config_help(name: str) -> str:
+    doc = DQNConfig.__doc__ or ""
+    for line in doc.splitlines():
+        if line.strip().startswith(f"{name}:") or f" {name}:" in line or f"{name} (" in line:
+            return line.strip()
+    return "see DQNConfig"
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="jaxdqn",
+        description="Train DQN over many seeds at once (jitted, vmapped, sharded over devices).",
+    )
+    commands = parser.add_subparsers(dest="command", required=True)
+
+    train = commands.add_parser(
+        "train",
+        help="train a DQN per seed and save the run",
+        description="Train one DQN per seed, all seeds in one jitted computation, and write "
+        "the run directory: run.json, versions.json, metrics.npz, params.msgpack, "
+        "episodes.csv, summary.md.",
+    )
+    train.add_argument(
+        "--env", default="Tank-v0", help="environment id (default Tank-v0); see jaxdqn.ENV_IDS"
+    )
+    train.add_argument("--seeds", type=int, default=16, help="number of seeds 0..N-1 (default 16)")
+    train.add_argument("--out", required=True, help="output directory of the run")
+    train.add_argument("--overwrite", action="store_true", help="replace a finished run in --out")
+    train.add_argument(
+        "--resume", action="store_true", help="continue an interrupted run from --out/checkpoint"
+    )
+    train.add_argument(
+        "--devices",
+        type=int,
+        default=None,
+        help="number of devices to shard the seeds over (default: all; on a CPU one per core)",
+    )
+    train.add_argument(
+        "--chunk-steps",
+        type=int,
+        default=None,
+        help="environment steps per jitted chunk between progress updates and checkpoints",
+    )
+    train.add_argument(
+        "--eval-episodes-final", type=int, default=10, help="greedy episodes per seed at the end"
+    )
+    train.add_argument("--quiet", action="store_true", help="no progress line")
+    config_group = train.add_argument_group(
+        "DQNConfig fields (Stable-Baselines3 names and defaults)"
+    )
+    defaults = DQNConfig()
+    for field in dataclasses.fields(DQNConfig):
+        default = getattr(defaults, field.name)
+        names = [f"--{field.name}"]
+        if "_" in field.name:
+            names.append(f"--{field.name.replace('_', '-')}")
+        choices = typing.get_args(typing.get_type_hints(DQNConfig)[field.name])
+        extra = (
+            f"; one of {', '.join(choices)}"
+            if choices and all(isinstance(c, str) for c in choices)
+            else ""
+        )
+        config_group.add_argument(
+            *names,
+            dest=f"config_{field.name}",
+            type=_field_parser(field, default),
+            default=None,
+            metavar=field.name.upper(),
+            help=f"default {default!r}{extra}",
+        )
+
+    show = commands.add_parser("show", help="print a finished run's summary table")
+    show.add_argument("directory", help="a run directory written by `jaxdqn train`")
+    return parser
+
+
+def _write_tables(result, final_returns, out: Path) -> str:
+    import numpy as np
+    import pandas as pd
+
+    from jaxdqn.results import atomic_write
+    from jaxdqn.stats import summarize
+
+    rows = []
+    for i, seed in enumerate(result.seeds):
+        count = int(result.episode_counts[i])
+        rows.append(
+            pd.DataFrame(
+                {
+                    "seed": int(seed),
+                    "episode": np.arange(count),
+                    "return": result.episode_returns[i, :count],
+                    "length": result.episode_lengths[i, :count],
+                    "end_step": result.episode_end_steps[i, :count],
+                }
+            )
+        )
+    episodes = pd.concat(rows, ignore_index=True)
+    atomic_write(out / "episodes.csv", episodes.to_csv(index=False).encode())
+    per_seed = final_returns.mean(axis=1)
+    stats = summarize(per_seed)
+    lines = [
+        f"# {result.env_id}: {result.num_seeds} seeds, {result.config.total_timesteps:,} steps each",
+        "",
+        f"Wall time {result.wall_time:.1f} s. Greedy return of the final network, "
+        f"{final_returns.shape[1]} episodes per seed:",
+        "",
+        "| statistic | value | 95% CI |",
+        "| --- | --- | --- |",
+    ]
+    for name in ("mean", "median", "iqm"):
+        low, high = stats[f"{name}_ci"]
+        lines.append(f"| {name} | {stats[name]:.2f} | [{low:.2f}, {high:.2f}] |")
+    lines += [
+        f"| interquartile range | {stats['q25']:.2f} – {stats['q75']:.2f} | |",
+        f"| diverged seeds | {int(result.diverged.sum())} | |",
+        "",
+        "| seed | final greedy return | episodes | diverged |",
+        "| --- | --- | --- | --- |",
+    ]
+    for i, seed in enumerate(result.seeds):
+        lines.append(
+            f"| {int(seed)} | {per_seed[i]:.2f} | {int(result.episode_counts[i])} | {bool(result.diverged[i])} |"
+        )
+    text = "\n".join(lines) + "\n"
+    atomic_write(out / "summary.md", text.encode())
+    import io
+
+    buffer = io.BytesIO()
+    np.savez(buffer, final_returns=final_returns)
+    atomic_write(out / "final_returns.npz", buffer.getvalue())
+    return text
+
+
+def _train(args: argparse.Namespace) -> int:
+    import jaxdqn
+
+    if args.devices is not None and args.devices < 1:
+        print(f"jaxdqn: --devices must be >= 1, got {args.devices}", file=sys.stderr)
+        return 2
+    if args.devices is not None:
+        jaxdqn.configure_cpu_devices(args.devices, quiet=True)
+    if args.seeds < 1:
+        print(f"jaxdqn: --seeds must be >= 1, got {args.seeds}", file=sys.stderr)
+        return 2
+    overrides = {
+        name[len("config_") :]: value
+        for name, value in vars(args).items()
+        if name.startswith("config_") and value is not None
+    }
+    try:
+        config = DQNConfig(**overrides)
+        jaxdqn.make(args.env)
+    except ValueError as error:
+        print(f"jaxdqn: {error}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    checkpoint_dir = out / "checkpoint"
+    if (out / "manifest.json").exists() and not args.overwrite:
+        print(
+            f"jaxdqn: {out} holds a finished run; pass --overwrite to replace it", file=sys.stderr
+        )
+        return 2
+    if checkpoint_dir.exists() and not (args.resume or args.overwrite):
+        print(
+            f"jaxdqn: {out} holds an interrupted run; pass --resume to continue it or --overwrite",
+            file=sys.stderr,
+        )
+        return 2
+    if args.overwrite and out.exists():
+        shutil.rmtree(out)
+    out.mkdir(parents=True, exist_ok=True)
+    import jax
+
+    devices = jax.devices()[: args.devices] if args.devices else None
+    try:
+        result = jaxdqn.train(
+            config,
+            args.env,
+            seeds=args.seeds,
+            devices=devices,
+            chunk_steps=args.chunk_steps,
+            progress=not args.quiet,
+            checkpoint_dir=checkpoint_dir,
+            resume=args.resume,
+        )
+    except KeyboardInterrupt:
+        print("jaxdqn: interrupted; continue with the same command and --resume", file=sys.stderr)
+        return 130
+    except (ValueError, MemoryError) as error:
+        print(f"jaxdqn: {error}", file=sys.stderr)
+        return 2
+    final_returns = jaxdqn.evaluate(result, episodes=args.eval_episodes_final)
+    result.save(out)
+    text = _write_tables(result, final_returns, out)
+    shutil.rmtree(checkpoint_dir, ignore_errors=True)
+    print(text)
+    print(f"saved to {out}")
+    return 0
+
+
+def _show(args: argparse.Namespace) -> int:
+    from jaxdqn.results import TrainResult
+
+    directory = Path(args.directory)
+    try:
+        TrainResult.load(directory)
+    except ValueError as error:
+        print(f"jaxdqn: {error}", file=sys.stderr)
+        return 2
+    summary = directory / "summary.md"
+    if not summary.is_file():
+        print(f"jaxdqn: {summary}: missing", file=sys.stderr)
+        return 2
+    print(summary.read_text())
+    return 0
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.command == "train":
+        return _train(args)
+    return _show(args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

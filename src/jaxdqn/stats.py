@@ -1,0 +1,47 @@
+"""Statistics over seeds: mean, median and interquartile mean with bootstrap 95% intervals.
+
+For one setting (one task), the stratified bootstrap of Agarwal et al. (2021) reduces to
+resampling seeds with replacement, which is what ``summarize`` does, with a fixed generator
+so that a summary is reproducible. The interquartile mean (IQM) is the mean of the middle
+50% of seeds (scipy's ``trim_mean(x, 0.25)``, as rliable computes it).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import stats as scipy_stats
+
+
+def iqm(values: np.ndarray) -> float:
+    return float(scipy_stats.trim_mean(np.asarray(values, np.float64), 0.25))
+
+
+def bootstrap_ci(
+    values: np.ndarray, statistic, *, resamples: int = 2000, level: float = 0.95, seed: int = 0
+) -> tuple[float, float]:
+    values = np.asarray(values, np.float64)
+    if values.size < 2:
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, values.size, size=(resamples, values.size))
+    estimates = np.array([statistic(values[p]) for p in picks])
+    tail = (1.0 - level) / 2.0
+    low, high = np.quantile(estimates, [tail, 1.0 - tail])
+    return float(low), float(high)
+
+
+def summarize(per_seed: np.ndarray) -> dict:
+    """Mean, median, IQM (each with a 95% bootstrap interval) and quartiles of ``per_seed``."""
+    per_seed = np.asarray(per_seed, np.float64)
+    out = {
+        "mean": float(per_seed.mean()),
+        "median": float(np.median(per_seed)),
+        "iqm": iqm(per_seed),
+        "q25": float(np.quantile(per_seed, 0.25)),
+        "q75": float(np.quantile(per_seed, 0.75)),
+        "num_seeds": int(per_seed.size),
+    }
+    out["mean_ci"] = bootstrap_ci(per_seed, np.mean)
+    out["median_ci"] = bootstrap_ci(per_seed, np.median)
+    out["iqm_ci"] = bootstrap_ci(per_seed, iqm)
+    return out
