@@ -113,7 +113,8 @@ def test_different_seeds_differ(batch16):
     init0 = init_seed(plan, 0, hyper, Chain().default_params).params
     init1 = init_seed(plan, 1, hyper, Chain().default_params).params
     assert any(
-        not np.array_equal(x, y) for x, y in zip(jax.tree.leaves(init0), jax.tree.leaves(init1))
+        not np.array_equal(x, y)
+        for x, y in zip(jax.tree.leaves(init0), jax.tree.leaves(init1), strict=True)
     )
     kernels = jax.tree.leaves(batch16.params)[1]
     assert len({kernels[i].tobytes() for i in range(16)}) == 16
