@@ -761,6 +761,21 @@ def train(
       checkpoint_dir: save an orbax checkpoint after every chunk there; with ``resume``,
         continue from the latest one (bit-identical to an uninterrupted run).
     """
+    if isinstance(env, str) and env.startswith("gymnasium:"):
+        # Host-stepped Gymnasium environments: acting and learning stay jitted on the device.
+        from jaxdqn.host import train_host
+
+        return train_host(
+            config,
+            env,
+            resolve_seeds(seeds),
+            devices=devices,
+            log_interval=log_interval,
+            progress=progress,
+            checkpoint_dir=checkpoint_dir,
+            resume=resume,
+            callback=callback,
+        )
     return _run(
         config,
         env,
