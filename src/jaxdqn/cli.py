@@ -1,4 +1,4 @@
-"""The ``jaxdqn`` command line: ``jaxdqn train`` and ``jaxdqn show``.
+"""The ``jaxdqn`` command line: ``jaxdqn train``, ``jaxdqn experiment`` and ``jaxdqn show``.
 
 ``jaxdqn train --env Tank-v0 --seeds 64 --total-timesteps 400000 --out runs/tank`` trains
 every seed in one jitted computation and writes the run directory (see ``results.py``) plus
@@ -116,6 +116,45 @@ def build_parser() -> argparse.ArgumentParser:
             metavar=field.name.upper(),
             help=f"default {default!r}{extra}",
         )
+
+    train.add_argument(
+        "--tensorboard",
+        default=None,
+        metavar="DIR",
+        help="also write the per-step metrics (mean over seeds and its 95%% interval) as "
+        "TensorBoard scalars into DIR",
+    )
+
+    experiment = commands.add_parser(
+        "experiment",
+        help="run one of the seed experiments over many seeds",
+        description="Run a seed experiment of SEED_SYSTEMS.md over many seeds and write its "
+        "figures (PNG), animations (GIF), per-seed tables (CSV), resolved config and versions "
+        "(JSON) and summary.md into --out. Experiments: maze-random-goal, reach-er-tn, tank, "
+        "acrobot, seed-consistency.",
+    )
+    experiment.add_argument("name", help="the experiment")
+    experiment.add_argument(
+        "--seeds", type=int, default=None, help="seeds (default: the experiment's own)"
+    )
+    experiment.add_argument(
+        "--scale",
+        default="quick",
+        choices=("tiny", "quick", "full"),
+        help="quick: a few minutes on a 2-core CPU, still shows the finding; full: the "
+        "originals' budgets; tiny: seconds, for tests",
+    )
+    experiment.add_argument("--out", required=True, help="output directory")
+    experiment.add_argument(
+        "--overwrite", action="store_true", help="replace a finished experiment"
+    )
+    experiment.add_argument(
+        "--resume", action="store_true", help="continue an interrupted experiment"
+    )
+    experiment.add_argument(
+        "--tensorboard", default=None, metavar="DIR", help="TensorBoard log directory"
+    )
+    experiment.add_argument("--quiet", action="store_true", help="no progress lines")
 
     show = commands.add_parser("show", help="print a finished run's summary table")
     show.add_argument("directory", help="a run directory written by `jaxdqn train`")
@@ -240,6 +279,10 @@ def _train(args: argparse.Namespace) -> int:
         return 2
     final_returns = jaxdqn.evaluate(result, episodes=args.eval_episodes_final)
     result.save(out)
+    if args.tensorboard:
+        from jaxdqn.experiments.outputs import write_tensorboard
+
+        write_tensorboard(result, args.tensorboard)
     text = _write_tables(result, final_returns, out)
     shutil.rmtree(checkpoint_dir, ignore_errors=True)
     print(text)
@@ -264,10 +307,40 @@ def _show(args: argparse.Namespace) -> int:
     return 0
 
 
+def _experiment(args: argparse.Namespace) -> int:
+    from jaxdqn.experiments import run_experiment
+
+    try:
+        out = run_experiment(
+            args.name,
+            args.out,
+            seeds=args.seeds,
+            scale=args.scale,
+            overwrite=args.overwrite,
+            resume=args.resume,
+            progress=not args.quiet,
+            tensorboard=args.tensorboard,
+        )
+    except KeyboardInterrupt:
+        print(
+            "jaxdqn: interrupted; finished sub-runs are kept, continue with --resume",
+            file=sys.stderr,
+        )
+        return 130
+    except (ValueError, MemoryError) as error:
+        print(f"jaxdqn: {error}", file=sys.stderr)
+        return 2
+    print((out / "summary.md").read_text())
+    print(f"saved to {out}")
+    return 0
+
+
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.command == "train":
         return _train(args)
+    if args.command == "experiment":
+        return _experiment(args)
     return _show(args)
 
 

@@ -1,5 +1,11 @@
 """Statistics over seeds: mean, median and interquartile mean with bootstrap 95% intervals.
 
+Written here rather than taken from ``rliable``: rliable 1.2.0 (the current release) installs
+but fails on import beside pandas 3 — its dependency ``arch`` 7.2.0 calls pandas'
+``deprecate_kwarg`` with the pandas-2 signature (``TypeError: deprecate_kwarg() missing 1
+required positional argument: 'new_arg_name'``, checked 2026-12-13). The estimators below are
+rliable's definitions.
+
 For one setting (one task), the stratified bootstrap of Agarwal et al. (2021) reduces to
 resampling seeds with replacement, which is what ``summarize`` does, with a fixed generator
 so that a summary is reproducible. The interquartile mean (IQM) is the mean of the middle

@@ -1,0 +1,83 @@
+"""The seed experiments of ``SEED_SYSTEMS.md``, reproduced over many seeds.
+
+Each experiment is a module with ``run(out: Outputs, seeds: int, scale: str, progress: bool)``
+and ``DEFAULT_SEEDS``; ``run_experiment`` prepares the directory and calls it. ``scale`` is
+"quick" (a few minutes on a 2-core CPU, still showing the finding), "full" (the originals'
+budgets) or "tiny" (seconds; for the test suite).
+"""
+
+from __future__ import annotations
+
+import importlib
+import shutil
+from pathlib import Path
+
+from jaxdqn.experiments.outputs import Outputs
+
+EXPERIMENTS: dict[str, str] = {
+    "maze-random-goal": "jaxdqn.experiments.maze_random_goal",
+    "reach-er-tn": "jaxdqn.experiments.reach_er_tn",
+    "tank": "jaxdqn.experiments.tank",
+    "acrobot": "jaxdqn.experiments.acrobot",
+    "seed-consistency": "jaxdqn.experiments.seed_consistency",
+}
+SCALES = ("tiny", "quick", "full")
+
+
+def available() -> list[str]:
+    """Experiment names whose module is importable."""
+    names = []
+    for name, module in EXPERIMENTS.items():
+        try:
+            importlib.import_module(module)
+        except ModuleNotFoundError as error:
+            if error.name != module:
+                raise
+            continue
+        names.append(name)
+    return names
+
+
+def run_experiment(
+    name: str,
+    out: str | Path,
+    *,
+    seeds: int | None = None,
+    scale: str = "quick",
+    overwrite: bool = False,
+    resume: bool = False,
+    progress: bool = True,
+    tensorboard: str | Path | None = None,
+) -> Path:
+    """Run experiment ``name`` into directory ``out``; returns the directory.
+
+    A directory holding a finished experiment (``summary.md``) is refused unless
+    ``overwrite``; one holding an unfinished one is refused unless ``resume`` (finished
+    sub-runs are then loaded instead of trained again) or ``overwrite``.
+    """
+    names = available()
+    if name not in names:
+        raise ValueError(f"unknown experiment {name!r}; available: {', '.join(names)}")
+    if scale not in SCALES:
+        raise ValueError(f"scale must be one of {', '.join(SCALES)}, got {scale!r}")
+    module = importlib.import_module(EXPERIMENTS[name])
+    seeds = module.DEFAULT_SEEDS if seeds is None else seeds
+    if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
+        raise ValueError(f"seeds must be a positive int, got {seeds!r}")
+    out = Path(out)
+    if out.exists() and any(out.iterdir()):
+        finished = (out / "summary.md").exists()
+        if overwrite:
+            shutil.rmtree(out)
+        elif finished:
+            raise ValueError(f"{out} holds a finished experiment; pass overwrite (--overwrite)")
+        elif not resume:
+            raise ValueError(
+                f"{out} holds an unfinished experiment; pass resume (--resume) or overwrite"
+            )
+    outputs = Outputs(out, tensorboard=tensorboard)
+    outputs.write_json(
+        "experiment.json", {"experiment": name, "seeds": seeds, "scale": scale}, with_versions=True
+    )
+    module.run(outputs, seeds=seeds, scale=scale, progress=progress)
+    return out

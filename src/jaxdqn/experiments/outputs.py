@@ -1,0 +1,138 @@
+"""Where an experiment writes: atomic files, cached sub-runs, figures, GIFs, TensorBoard."""
+
+from __future__ import annotations
+
+import io
+import json
+from collections.abc import Callable, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from jaxdqn.results import TrainResult, atomic_write, library_versions
+
+
+class Outputs:
+    """An experiment's output directory. Every write is atomic (temporary file + rename)."""
+
+    def __init__(self, directory: str | Path, tensorboard: str | Path | None = None):
+        self.dir = Path(directory)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.tensorboard = None if tensorboard is None else Path(tensorboard)
+
+    def path(self, name: str) -> Path:
+        path = self.dir / name
+        path.parent.mkdir(parents=True, exist_ok=True)
+        return path
+
+    def write_bytes(self, name: str, data: bytes) -> Path:
+        path = self.path(name)
+        atomic_write(path, data)
+        return path
+
+    def write_text(self, name: str, text: str) -> Path:
+        return self.write_bytes(name, text.encode())
+
+    def write_json(self, name: str, obj: Any, with_versions: bool = False) -> Path:
+        if with_versions:
+            obj = {**obj, "versions": library_versions()}
+        return self.write_text(name, json.dumps(obj, indent=2, sort_keys=True, default=str))
+
+    def write_csv(self, name: str, frame) -> Path:
+        """A pandas DataFrame as CSV."""
+        return self.write_text(name, frame.to_csv(index=False))
+
+    def write_npz(self, name: str, **arrays: np.ndarray) -> Path:
+        buffer = io.BytesIO()
+        np.savez(buffer, **arrays)
+        return self.write_bytes(name, buffer.getvalue())
+
+    def save_figure(self, figure, name: str) -> Path:
+        """A matplotlib figure as PNG (then closed)."""
+        import matplotlib.pyplot as plt
+
+        buffer = io.BytesIO()
+        figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
+        plt.close(figure)
+        return self.write_bytes(name, buffer.getvalue())
+
+    def save_gif(self, frames: Sequence[np.ndarray] | np.ndarray, name: str, fps: int = 10) -> Path:
+        """uint8 RGB frames ``[T, H, W, 3]`` as an animated GIF."""
+        from PIL import Image
+
+        images = [Image.fromarray(np.asarray(f, np.uint8)) for f in frames]
+        if not images:
+            raise ValueError(f"{name}: no frames")
+        buffer = io.BytesIO()
+        images[0].save(
+            buffer,
+            format="GIF",
+            save_all=True,
+            append_images=images[1:],
+            duration=max(1, int(1000 / fps)),
+            loop=0,
+        )
+        return self.write_bytes(name, buffer.getvalue())
+
+    def train_run(self, name: str, train: Callable[[], TrainResult]) -> TrainResult:
+        """The sub-run ``runs/<name>``: loaded if a finished copy is there, else trained and saved.
+
+        This is what lets an interrupted experiment resume: finished sub-runs are kept.
+        """
+        directory = self.dir / "runs" / name
+        if (directory / "manifest.json").exists():
+            return TrainResult.load(directory)
+        result = train()
+        result.save(directory)
+        if self.tensorboard is not None:
+            write_tensorboard(result, self.tensorboard / name)
+        return result
+
+
+def write_tensorboard(result: TrainResult, log_dir: str | Path) -> Path:
+    """Per-step metrics of ``result`` as TensorBoard scalars: the mean over seeds and its
+    95% interval (mean ± 1.96 standard errors), as SB3 and CleanRL users expect."""
+    from tensorboardX import SummaryWriter
+
+    log_dir = Path(log_dir)
+    writer = SummaryWriter(str(log_dir))
+    try:
+        for name in ("loss", "q_mean", "epsilon"):
+            values = np.asarray(getattr(result, name), np.float64)
+            for column, step in enumerate(result.log_steps):
+                column_values = values[:, column]
+                finite = column_values[np.isfinite(column_values)]
+                if finite.size == 0:
+                    continue
+                mean = finite.mean()
+                half = 1.96 * finite.std(ddof=1) / np.sqrt(finite.size) if finite.size > 1 else 0.0
+                writer.add_scalar(f"train/{name}_mean", mean, int(step))
+                writer.add_scalar(f"train/{name}_ci_low", mean - half, int(step))
+                writer.add_scalar(f"train/{name}_ci_high", mean + half, int(step))
+        # Episode returns binned on the same steps as the learner metrics.
+        edges = np.concatenate([[0], result.log_steps])
+        for column in range(len(result.log_steps)):
+            in_bin = (result.episode_end_steps > edges[column]) & (
+                result.episode_end_steps <= edges[column + 1]
+            )
+            per_seed = [
+                result.episode_returns[i][in_bin[i]].mean()
+                for i in range(result.num_seeds)
+                if in_bin[i].any()
+            ]
+            if per_seed:
+                per_seed = np.asarray(per_seed)
+                mean = per_seed.mean()
+                half = (
+                    1.96 * per_seed.std(ddof=1) / np.sqrt(per_seed.size)
+                    if per_seed.size > 1
+                    else 0.0
+                )
+                step = int(result.log_steps[column])
+                writer.add_scalar("rollout/ep_rew_mean", mean, step)
+                writer.add_scalar("rollout/ep_rew_ci_low", mean - half, step)
+                writer.add_scalar("rollout/ep_rew_ci_high", mean + half, step)
+    finally:
+        writer.close()
+    return log_dir
