@@ -494,8 +494,15 @@ class Runner:
     # -- the run ------------------------------------------------------------------------
 
     def put(self, tree: Any) -> Any:
-        """Host arrays ``[num_groups, ...]`` onto the mesh."""
-        return jax.device_put(tree, self.sharding)
+        """Host arrays ``[num_groups, ...]`` (the same in every process) onto the mesh."""
+        if jax.process_count() == 1:
+            return jax.device_put(tree, self.sharding)
+
+        def place(x):
+            x = np.asarray(x)
+            return jax.make_array_from_callback(x.shape, self.sharding, lambda index: x[index])
+
+        return jax.tree.map(place, tree)
 
     def init(self, seeds: np.ndarray, hyper: Hyper, env_params: Any) -> RunnerState:
         blocks = self.local_blocks(self.put((seeds, hyper, env_params)))
@@ -532,6 +539,18 @@ class Runner:
         new_state = self.global_array([o[0] for o in outs])
         logs = self.global_array([o[1] for o in outs])
         return new_state, logs
+
+
+def to_host(tree: Any) -> Any:
+    """Global arrays as numpy on this host; under ``jax.distributed`` every process gathers
+    every shard (a collective: all processes call it at the same point of the loop)."""
+    if jax.process_count() == 1:
+        return jax.device_get(tree)
+    from jax.experimental import multihost_utils
+
+    return jax.tree.map(
+        lambda x: np.asarray(multihost_utils.process_allgather(x, tiled=True)), tree
+    )
 
 
 def _chunk_length(iterations: int, target: int) -> int:
@@ -761,9 +780,11 @@ def train(
       checkpoint_dir: save an orbax checkpoint after every chunk there; with ``resume``,
         continue from the latest one (bit-identical to an uninterrupted run).
     """
-    if isinstance(env, str) and env.startswith("gymnasium:"):
-        # Host-stepped Gymnasium environments: acting and learning stay jitted on the device.
-        from jaxdqn.host import train_host
+    from jaxdqn.host import is_gymnasium_spec, train_host
+
+    if is_gymnasium_spec(env):
+        # Host-stepped Gymnasium environments ("gymnasium:<id>" or ("gymnasium:<id>", kwargs)):
+        # acting and learning stay jitted on the device.
 
         return train_host(
             config,
@@ -826,11 +847,11 @@ def _run(
     )
     # Never more devices than groups: a device would only compute padding.
     num_groups = -(-num_seeds // group)
-    if mesh.devices.size > num_groups:
+    if mesh.devices.size > num_groups and jax.process_count() == 1:
         mesh = Mesh(mesh.devices.reshape(-1)[:num_groups], ("seeds",))
     padded_seeds = _pad_to_groups(seed_values, group, mesh.devices.size)
     num_padded = len(padded_seeds)
-    if num_padded != num_seeds:
+    if num_padded != num_seeds and jax.process_index() == 0:
         print(
             f"jaxdqn: {num_seeds} seeds padded to {num_padded} "
             f"(groups of {group} × {mesh.devices.size} device(s)); the padding is dropped",
@@ -864,7 +885,7 @@ def _run(
     if state is None:
         state = runner.init(*grouped_args)
 
-    bar = _Progress(config.total_timesteps, num_seeds, progress)
+    bar = _Progress(config.total_timesteps, num_seeds, progress and jax.process_index() == 0)
     bar.start_step = t * config.num_envs
     wall_start = time.perf_counter()
     interrupted = False
@@ -873,16 +894,22 @@ def _run(
             steps = min(length, iterations - t)
             state, logs = runner.run_chunk(state, t, steps)
             try:
-                host_logs = jax.device_get(logs)
+                host_logs = to_host(logs)
             except KeyboardInterrupt:
                 interrupted = True
-                host_logs = jax.device_get(logs)
+                host_logs = to_host(logs)
             history.add(_logs_to_seeds(host_logs, num_seeds), t)
             t += steps
-            diverged = np.asarray(jax.device_get(state.diverged)).reshape(-1)[:num_seeds]
+            diverged = np.asarray(to_host(state.diverged)).reshape(-1)[:num_seeds]
             bar.update(t * config.num_envs, history.recent_return(), int(diverged.sum()))
             if checkpoint_dir is not None:
-                ckpt.save(checkpoint_dir, state, t, history.state(), config, env_id, seed_values)
+                # Under jax.distributed every process gathers (a collective) and process 0
+                # writes: the checkpoint directory must be shared by the processes.
+                host_state = to_host(state)
+                if jax.process_index() == 0:
+                    ckpt.save(
+                        checkpoint_dir, host_state, t, history.state(), config, env_id, seed_values
+                    )
             if interrupted:
                 raise KeyboardInterrupt
             if callback is not None:
@@ -896,7 +923,7 @@ def _run(
     wall_time = time.perf_counter() - wall_start
 
     final = _ungrouped(
-        jax.device_get(
+        to_host(
             {
                 "params": state.params,
                 "eval_returns": state.eval_returns,
@@ -949,6 +976,10 @@ def evaluate(
     """
     if not isinstance(episodes, int) or isinstance(episodes, bool) or episodes < 1:
         raise ValueError(f"episodes must be a positive int, got {episodes!r}")
+    from jaxdqn.host import evaluate_host, is_gymnasium_spec
+
+    if is_gymnasium_spec(result.env_id if env is None else env):
+        return evaluate_host(result, episodes, env=env, seed_offset=seed_offset)
     env_id, environment, env_params = resolve_env(result.env_id if env is None else env)
     plan = make_plan(result.config, environment, env_params)
     if not plan.eval_steps:
@@ -968,6 +999,10 @@ def evaluate(
 
 def q_values(result: TrainResult, obs: Any, env: Any = None) -> np.ndarray:
     """Every seed's final ``Q(obs)``: ``obs [..., *obs_shape] -> [S, ..., num_actions]``."""
+    from jaxdqn.host import is_gymnasium_spec, q_values_host
+
+    if is_gymnasium_spec(result.env_id if env is None else env):
+        return q_values_host(result, obs, env)
     _, environment, env_params = resolve_env(result.env_id if env is None else env)
     plan = make_plan(result.config, environment, env_params)
     obs = jnp.asarray(obs)
