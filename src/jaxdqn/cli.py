@@ -84,6 +84,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="number of devices to shard the seeds over (default: all; on a CPU one per core)",
     )
     train.add_argument(
+        "--coordinator",
+        default=None,
+        metavar="HOST:PORT",
+        help="multi-host: the coordinator address of jax.distributed (process 0's host); "
+        "with --num-processes and --process-id every process runs the same command",
+    )
+    train.add_argument(
+        "--num-processes", type=int, default=None, help="multi-host: number of processes"
+    )
+    train.add_argument(
+        "--process-id", type=int, default=None, help="multi-host: this process's index"
+    )
+    train.add_argument(
         "--chunk-steps",
         type=int,
         default=None,
@@ -227,6 +240,22 @@ def _train(args: argparse.Namespace) -> int:
         return 2
     if args.devices is not None:
         jaxdqn.configure_cpu_devices(args.devices, quiet=True)
+    multi_host = (args.coordinator, args.num_processes, args.process_id)
+    if any(v is not None for v in multi_host):
+        if any(v is None for v in multi_host):
+            print(
+                "jaxdqn: multi-host needs all of --coordinator, --num-processes, --process-id",
+                file=sys.stderr,
+            )
+            return 2
+        import jax
+
+        jax.config.update("jax_cpu_collectives_implementation", "gloo")
+        jax.distributed.initialize(
+            coordinator_address=args.coordinator,
+            num_processes=args.num_processes,
+            process_id=args.process_id,
+        )
     if args.seeds < 1:
         print(f"jaxdqn: --seeds must be >= 1, got {args.seeds}", file=sys.stderr)
         return 2
@@ -254,12 +283,13 @@ def _train(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
-    if args.overwrite and out.exists():
-        shutil.rmtree(out)
-    out.mkdir(parents=True, exist_ok=True)
+    if args.process_id in (None, 0):
+        if args.overwrite and out.exists():
+            shutil.rmtree(out)
+        out.mkdir(parents=True, exist_ok=True)
     import jax
 
-    devices = jax.devices()[: args.devices] if args.devices else None
+    devices = jax.devices()[: args.devices] if args.devices and jax.process_count() == 1 else None
     try:
         result = jaxdqn.train(
             config,
@@ -278,6 +308,10 @@ def _train(args: argparse.Namespace) -> int:
         print(f"jaxdqn: {error}", file=sys.stderr)
         return 2
     final_returns = jaxdqn.evaluate(result, episodes=args.eval_episodes_final)
+    import jax
+
+    if jax.process_index() != 0:
+        return 0  # process 0 writes the run; every process holds the whole result
     result.save(out)
     if args.tensorboard:
         from jaxdqn.experiments.outputs import write_tensorboard
