@@ -1,0 +1,172 @@
+"""Environment steps per second of ``jaxdqn.host.train_host`` on Gymnasium environments.
+
+For LunarLander-v3 and Gymnasium's Acrobot-v1, with 1, 10 and 64 seeds: the batched run
+(every seed's env copy in one vector env, the learner vmapped over seed groups) against the
+same seeds run one after another through the same code (``train_host`` with one seed and
+``seed_group_size=1``, as a user running one seed would). Rates are environment steps summed
+over seeds, measured between the callbacks of the second half of each run (after compilation
+and after ``learning_starts``: every step acts and every ``train_freq``-th step learns). The
+sequential rate is measured on the first ``--sequential-seeds`` seeds and is the rate of any
+number of seeds run one after another (one seed's steps per second does not depend on how many
+follow it).
+
+Second table: ``vectorization="sync"`` (SyncVectorEnv) against ``"async"`` (AsyncVectorEnv,
+one worker process per sub-env), batched, the measurement behind ``host.py``'s default.
+
+Configuration: the Lunar Lander report's (``SEED_SYSTEMS.md`` §4): one hidden layer of 64,
+Adam 5e-4, batch 64, ``train_freq=4``, soft target update τ=1e-3 at every learning step.
+
+    python benchmarks/host_throughput.py                 # the default run, a few minutes
+    python benchmarks/host_throughput.py --steps 4000    # longer runs per seed
+    python benchmarks/host_throughput.py --seeds 1 10    # choose the seed counts
+    python benchmarks/host_throughput.py --no-vectorization  # skip the sync/async table
+    python benchmarks/host_throughput.py --sb3           # also SB3's DQN, if importable
+    python benchmarks/host_throughput.py --json h.json   # also write the numbers
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib.util
+import time
+
+import _common
+from jaxdqn import DQNConfig
+from jaxdqn.host import train_host
+
+ENVS = ("gymnasium:LunarLander-v3", "gymnasium:Acrobot-v1")
+
+
+def report_config(steps: int) -> DQNConfig:
+    return DQNConfig(
+        total_timesteps=steps,
+        learning_starts=min(500, steps // 4),
+        net_arch=(64,),
+        learning_rate=5e-4,
+        gamma=0.99,
+        loss="mse",
+        buffer_size=100_000,
+        batch_size=64,
+        train_freq=4,
+        target_update_interval=4,
+        tau=1e-3,
+        exploration="episode_decay",
+        exploration_final_eps=0.01,
+        epsilon_decay=0.995,
+    )
+
+
+def rate(config: DQNConfig, env: str, seeds: list[int], vectorization: str = "sync") -> float:
+    """Environment steps per second (summed over seeds) over the second half of the run."""
+    marks: list[tuple[int, float]] = []
+    train_host(
+        config,
+        env,
+        seeds,
+        progress=False,
+        vectorization=vectorization,
+        callback=lambda step: marks.append((step, time.perf_counter())),
+    )
+    first = marks[len(marks) // 2]
+    last = marks[-1]
+    return len(seeds) * (last[0] - first[0]) / (last[1] - first[1])
+
+
+def sb3_rate(env: str, steps: int) -> float:
+    import gymnasium
+    from stable_baselines3 import DQN
+
+    model = DQN(
+        "MlpPolicy",
+        gymnasium.make(env.removeprefix("gymnasium:")),
+        learning_rate=5e-4,
+        buffer_size=100_000,
+        learning_starts=min(500, steps // 4),
+        batch_size=64,
+        tau=1e-3,
+        train_freq=4,
+        target_update_interval=4,
+        policy_kwargs={"net_arch": [64]},
+        device="cpu",
+    )
+    model.learn(steps // 2)
+    start = time.perf_counter()
+    model.learn(steps // 2, reset_num_timesteps=False)
+    return (steps // 2) / (time.perf_counter() - start)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--steps", type=int, default=1500, help="environment steps per seed")
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 10, 64])
+    parser.add_argument("--sequential-seeds", type=int, default=2)
+    parser.add_argument("--no-vectorization", action="store_true")
+    parser.add_argument("--sb3", action="store_true", help="also time SB3's DQN, one seed")
+    parser.add_argument("--json", default=None)
+    args = parser.parse_args()
+
+    info = _common.machine_info(extra_packages=("gymnasium", "box2d"))
+    _common.print_header("host_throughput: Gymnasium envs on the host, DQN on the device", info)
+    config = report_config(args.steps)
+    rows = []
+    print(f"{args.steps} steps per seed; env-steps/s summed over seeds; sync vector env\n")
+    print(f"{'env':<28}{'seeds':>6}{'batched':>12}{'sequential':>12}{'ratio':>8}")
+    for env in ENVS:
+        sequential_config = config.replace(seed_group_size=1)
+        count = max(1, args.sequential_seeds)
+        sequential = sum(rate(sequential_config, env, [s]) for s in range(count)) / count
+        for num_seeds in args.seeds:
+            batched = rate(config, env, list(range(num_seeds)))
+            rows.append(
+                {"env": env, "seeds": num_seeds, "batched": batched, "sequential": sequential}
+            )
+            print(
+                f"{env:<28}{num_seeds:>6}{batched:>12,.0f}{sequential:>12,.0f}"
+                f"{batched / sequential:>8.1f}",
+                flush=True,
+            )
+    print(_common.load_now())
+
+    vector_rows = []
+    if not args.no_vectorization:
+        print(f"\n{'env':<28}{'seeds':>6}{'sync':>12}{'async':>12}{'async/sync':>11}")
+        for env in ENVS:
+            for num_seeds in [n for n in args.seeds if n > 1]:
+                sync = rate(config, env, list(range(num_seeds)), "sync")
+                asynchronous = rate(config, env, list(range(num_seeds)), "async")
+                vector_rows.append(
+                    {"env": env, "seeds": num_seeds, "sync": sync, "async": asynchronous}
+                )
+                print(
+                    f"{env:<28}{num_seeds:>6}{sync:>12,.0f}{asynchronous:>12,.0f}"
+                    f"{asynchronous / sync:>11.2f}",
+                    flush=True,
+                )
+        print(_common.load_now())
+
+    sb3_rows = []
+    if args.sb3 and importlib.util.find_spec("stable_baselines3") is not None:
+        print("\nSB3 DQN, one seed (second half of the run):")
+        for env in ENVS:
+            value = sb3_rate(env, args.steps)
+            sb3_rows.append({"env": env, "sb3": value})
+            print(f"{env:<28}{value:>12,.0f}")
+    else:
+        print(
+            "\nSB3 comparison skipped: "
+            + ("stable_baselines3 is not installed" if args.sb3 else "pass --sb3 to run it")
+        )
+    _common.write_json(
+        args.json,
+        {
+            "machine": info,
+            "steps_per_seed": args.steps,
+            "seeds_vs_sequential": rows,
+            "sync_vs_async": vector_rows,
+            "sb3": sb3_rows,
+        },
+    )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,181 @@
+"""Lunar Lander DQN over many seeds: how consistent is "solved"? (``SEED_SYSTEMS.md`` §4)
+
+The TU Delft report trains one DQN on Gymnasium's LunarLander (8 → 64 ReLU → 4, Adam 5e-4,
+γ 0.99, MSE loss, buffer 1e5, batch 64, soft target update τ = 1e-3 at every learning step,
+ε 1.0 × 0.995 per episode down to 0.01) and reads "solved after 683 episodes" for seed 42
+(mean 729 over 10 seeds). Here every seed runs that configuration at once through the host
+trainer (``jaxdqn.host``: Box2D steps on the host, the learner jitted on the device).
+
+Per seed, two readings of "episodes to solve":
+
+- ``avg100``: the first episode (1-based) at which the mean of the last 100 returns reaches
+  200 (Gymnasium's definition of solved; needs at least 100 episodes);
+- ``first200``: the first episode scoring ≥ 200 (the report's reading).
+
+Writes: ``per_seed.csv``; ``score_per_episode.png`` (score per episode and its moving
+averages over 10, 20 and 50 episodes, one panel per seed); ``episodes_to_solve.png``;
+``summary.md`` (share solved, mean and spread of each reading).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pandas as pd
+
+import jaxdqn
+from jaxdqn import plots, stats
+from jaxdqn.config import DQNConfig
+from jaxdqn.experiments.outputs import Outputs
+from jaxdqn.experiments.rollout import config_changes, format_ci
+
+DEFAULT_SEEDS = 10
+ENV_ID = "gymnasium:LunarLander-v3"
+SOLVED = 200.0
+WINDOW = 100
+
+_BASE = DQNConfig(
+    total_timesteps=1_000_000,
+    net_arch=(64,),
+    optimizer="adam",
+    learning_rate=5e-4,
+    gamma=0.99,
+    loss="mse",
+    buffer_size=100_000,
+    batch_size=64,
+    learning_starts=64,
+    train_freq=4,
+    target_update_interval=4,  # = train_freq: the soft update at every learning step
+    tau=1e-3,
+    exploration="episode_decay",
+    exploration_initial_eps=1.0,
+    epsilon_decay=0.995,
+    exploration_final_eps=0.01,
+)
+#: ``full``: 1M steps, room for the report's ~700 episodes to solve and 2000 in all.
+BUDGETS: dict[str, DQNConfig] = {
+    "full": _BASE,
+    "quick": _BASE.replace(total_timesteps=30_000),
+    "tiny": _BASE.replace(total_timesteps=600, buffer_size=600, seed_group_size=2),
+}
+
+
+def episodes_to_solve(returns: np.ndarray) -> tuple[float, float]:
+    """``(avg100, first200)`` of one seed's episode returns (nan when never reached)."""
+    returns = np.asarray(returns, np.float64)
+    returns = returns[np.isfinite(returns)]
+    first = np.flatnonzero(returns >= SOLVED)
+    first200 = float(first[0] + 1) if first.size else math.nan
+    if returns.size < WINDOW:
+        return math.nan, first200
+    window_means = np.convolve(returns, np.ones(WINDOW) / WINDOW, mode="valid")
+    reached = np.flatnonzero(window_means >= SOLVED)
+    avg100 = float(reached[0] + WINDOW) if reached.size else math.nan
+    return avg100, first200
+
+
+def _describe(values: np.ndarray) -> str:
+    solved = values[np.isfinite(values)]
+    share = f"{solved.size}/{values.size} seeds"
+    if solved.size == 0:
+        return f"{share} | – | – |"
+    spread = f"{solved.min():.0f} – {solved.max():.0f}"
+    if solved.size > 1:
+        summary = stats.summarize(solved)
+        return (
+            f"{share} | {format_ci(summary, digits=0)} (sd {solved.std(ddof=1):.0f}) | {spread} |"
+        )
+    return f"{share} | {solved[0]:.0f} | {spread} |"
+
+
+def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
+    config = BUDGETS[scale]
+    result = out.train_run(
+        "lunar_lander", lambda: jaxdqn.train(config, ENV_ID, seeds, progress=progress)
+    )
+    counts = result.episode_counts
+    readings = np.array(
+        [episodes_to_solve(result.episode_returns[s, : counts[s]]) for s in range(seeds)]
+    )
+    frame = pd.DataFrame(
+        {
+            "seed": result.seeds,
+            "episodes": counts,
+            "episodes_to_solve_avg100": readings[:, 0],
+            "episodes_to_solve_first200": readings[:, 1],
+            "best_return": [
+                np.max(result.episode_returns[s, : counts[s]]) if counts[s] else np.nan
+                for s in range(seeds)
+            ],
+            "mean_last100": [
+                np.mean(result.episode_returns[s, max(0, counts[s] - WINDOW) : counts[s]])
+                if counts[s]
+                else np.nan
+                for s in range(seeds)
+            ],
+            "diverged": result.diverged,
+        }
+    )
+    out.write_csv("per_seed.csv", frame)
+
+    columns = min(5, seeds)
+    rows = -(-seeds // columns)
+    fig, axes = plots.figure(3.6, 2.6, ncols=columns, nrows=rows)
+    for s in range(rows * columns):
+        ax = axes[s // columns, s % columns]
+        if s >= seeds:
+            ax.set_visible(False)
+            continue
+        returns = result.episode_returns[s, : counts[s]]
+        episodes = np.arange(1, counts[s] + 1)
+        ax.plot(episodes, returns, color="0.75", lw=0.6, label="score")
+        for window in (10, 20, 50):
+            ax.plot(episodes, plots.moving_average(returns, window), lw=1, label=f"MA {window}")
+        ax.axhline(SOLVED, color="k", ls="--", lw=0.7)
+        ax.set_title(f"seed {int(result.seeds[s])}", fontsize=9)
+        ax.grid(alpha=0.3)
+        if s == 0:
+            ax.legend(fontsize=6)
+    fig.suptitle("LunarLander-v3: score per episode and moving averages (dashed: 200)")
+    out.save_figure(fig, "score_per_episode.png")
+
+    fig, axes = plots.figure(6.4, 3.6)
+    ax = axes[0, 0]
+    x = np.arange(seeds)
+    for offset, column, label in (
+        (-0.2, "episodes_to_solve_avg100", "mean of last 100 ≥ 200"),
+        (0.2, "episodes_to_solve_first200", "first episode ≥ 200"),
+    ):
+        values = frame[column].to_numpy(np.float64)
+        ax.bar(x + offset, np.nan_to_num(values, nan=0.0), width=0.4, label=label)
+    ax.set_xticks(x, [str(int(s)) for s in result.seeds])
+    ax.set_xlabel("seed (no bar: not solved within the run)")
+    ax.set_ylabel("episodes to solve")
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=8)
+    out.save_figure(fig, "episodes_to_solve.png")
+
+    lines = [
+        f"# LunarLander-v3 DQN: episodes to solve over {seeds} seeds ({scale} scale)",
+        "",
+        f"Config: `{config_changes(config)}` — the report's (SEED_SYSTEMS.md §4), environments "
+        "stepped by Gymnasium on the host, the learner jitted and vmapped over seeds.",
+        f"{config.total_timesteps:,} environment steps per seed; "
+        f"{int(counts.min())}–{int(counts.max())} episodes per seed; "
+        f"{int(result.diverged.sum())} diverged; wall time {result.wall_time:.0f} s.",
+        "",
+        "| reading | solved | episodes to solve, mean [95% CI] | range |",
+        "|---|---|---|---|",
+        f"| mean of last 100 ≥ 200 | {_describe(readings[:, 0])}",
+        f"| first episode ≥ 200 (the report's) | {_describe(readings[:, 1])}",
+        "",
+        "The report: seed 42 solved after 683 episodes; 10 of 10 seeds solved, mean 729.",
+    ]
+    if scale != "full":
+        lines += [
+            "",
+            f"At the {scale} scale the run is far shorter than the ~700 episodes the report "
+            "needed: this checks the pipeline, not the finding. Run `scale='full'`.",
+        ]
+    out.write_text("summary.md", "\n".join(lines) + "\n")

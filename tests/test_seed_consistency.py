@@ -1,0 +1,40 @@
+"""The Lunar Lander seed-consistency experiment at the tiny scale, and its solve readings."""
+
+from __future__ import annotations
+
+import importlib.util
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from PIL import Image
+
+from jaxdqn.experiments import run_experiment
+from jaxdqn.experiments.seed_consistency import episodes_to_solve
+
+
+def test_episodes_to_solve_readings():
+    returns = np.concatenate([np.full(50, 0.0), [250.0], np.full(149, 210.0)])
+    avg100, first200 = episodes_to_solve(returns)
+    assert first200 == 51
+    # avg100 is the last episode of the first 100-episode window whose mean reaches 200.
+    window = np.convolve(returns, np.ones(100) / 100, mode="valid")
+    assert avg100 == np.flatnonzero(window >= 200)[0] + 100
+    assert math.isnan(episodes_to_solve(np.full(300, 100.0))[0])
+    assert math.isnan(episodes_to_solve(np.full(50, 300.0))[0])  # fewer than 100 episodes
+
+
+@pytest.mark.skipif(
+    importlib.util.find_spec("Box2D") is None, reason="Box2D is not installed (gymnasium[box2d])"
+)
+def test_tiny_experiment_writes_every_file(tmp_path):
+    out = tmp_path / "lunar"
+    run_experiment("seed-consistency", out, seeds=2, scale="tiny", progress=False)
+    for name in ("score_per_episode.png", "episodes_to_solve.png"):
+        with Image.open(out / name) as image:
+            assert image.format == "PNG" and image.size[0] > 100
+    frame = pd.read_csv(out / "per_seed.csv")
+    assert list(frame.seed) == [0, 1] and (frame.episodes > 0).all()
+    summary = (out / "summary.md").read_text()
+    assert "first episode ≥ 200" in summary and "0/2 seeds" in summary
