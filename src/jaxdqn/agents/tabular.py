@@ -1,0 +1,599 @@
+"""Tabular Q-learning on ``Maze-v0``: the lecture's learner (``SEED_SYSTEMS.md`` §1), jitted
+and vmapped over seeds.
+
+The update is the lecture's ``Q(s,a) += α (r + γ max_a' Q(s',a') − Q(s,a))``; the target is
+``r`` alone when the step terminates (the goal is absorbing) and bootstraps from the real
+next state when the episode is cut by the time limit (truncation is not termination).
+Actions are ε-greedy; ties among the greedy actions are broken uniformly at random (an
+all-zero row would otherwise always pick "up").
+
+The state is the lecture's four numbers ``(x, y, goal_x, goal_y)``, held as the pair of
+free-cell indices ``(agent cell, goal cell)``: the table is ``float32 [F, F, 4]`` with
+``F = env.num_free_cells``, indexed ``[cell, goal, action]``. With a fixed goal only the
+slice ``[:, goal_cell]`` is ever visited; with ``random_goal`` every slice is. With
+``sub_goal`` on, the table does not see whether the bonus was taken (as the observation
+does not), so that setting is non-Markov for this learner too.
+
+Shape of a run, PureJaxRL's for tabular:
+
+- ``episode(seed, q, e)`` is one episode of one seed: a reset, then a ``lax.scan`` over the
+  fixed ``max_steps_in_episode`` steps; a step after the episode ended changes nothing
+  (masking, not a ``lax.cond``, so ``vmap`` never runs two branches around the table).
+- A ``lax.scan`` over blocks of ``history_every`` episodes, each a ``lax.scan`` over its
+  episodes, records a copy of every seed's table after each block.
+- Every random draw of seed ``s`` in episode ``e`` comes from ``fold_in(key(s), e)``
+  (reset from ``fold_in(., 0)``, step ``t`` from ``fold_in(., t + 1)``): no key is carried,
+  and the episode index is unbatched, so seed ``s`` alone equals seed ``s`` in a batch.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import io
+import json
+import math
+import os
+import time
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any, ClassVar, Literal
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh
+from jax.sharding import PartitionSpec as P
+
+from jaxdqn.envs.maze import Maze, MazeParams, MazeState
+
+EpsilonSchedule = Literal["constant", "linear"]
+_EPSILON_SCHEDULES = ("constant", "linear")
+
+
+@dataclasses.dataclass(frozen=True)
+class QLearningConfig:
+    """A tabular Q-learning run; every field is validated when the config is made.
+
+    episodes: training episodes per seed (the lecture's ``max_episodes``, 300 by default).
+    alpha: step size α in (0, 1]. gamma: discount γ in [0, 1].
+    epsilon_schedule: "constant" (ε = ``epsilon`` throughout) or "linear" (ε from
+      ``epsilon`` to ``epsilon_final`` over the first ``epsilon_decay_fraction`` of the
+      episodes, then constant); ε changes between episodes, never within one.
+    initial_q: the value every table entry starts from.
+    history_every: a copy of the table is kept after every ``history_every`` episodes (and
+      before the first), for the value heat-map animation and for ``greedy_success`` along
+      training; ``H = episodes // history_every + 1`` copies.
+    """
+
+    episodes: int = 300
+    alpha: float = 0.1
+    gamma: float = 0.9
+    epsilon_schedule: EpsilonSchedule = "constant"
+    epsilon: float = 0.1
+    epsilon_final: float = 0.05
+    epsilon_decay_fraction: float = 0.5
+    initial_q: float = 0.0
+    history_every: int = 10
+
+    def __post_init__(self) -> None:
+        def fail(name: str, why: str) -> None:
+            raise ValueError(f"QLearningConfig.{name}={getattr(self, name)!r}: {why}")
+
+        for name in ("episodes", "history_every"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | np.integer):
+                fail(name, "must be an int")
+            if value < 1:
+                fail(name, "must be >= 1")
+        for name in ("alpha", "gamma", "epsilon", "epsilon_final", "epsilon_decay_fraction"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int | float | np.floating):
+                fail(name, "must be a number")
+            if not math.isfinite(value):
+                fail(name, "must be finite")
+        if isinstance(self.initial_q, bool) or not isinstance(
+            self.initial_q, int | float | np.floating
+        ):
+            fail("initial_q", "must be a number")
+        if not math.isfinite(self.initial_q):
+            fail("initial_q", "must be finite")
+        if not 0.0 < self.alpha <= 1.0:
+            fail("alpha", "must be in (0, 1]")
+        if not 0.0 <= self.gamma <= 1.0:
+            fail("gamma", "must be in [0, 1]")
+        for name in ("epsilon", "epsilon_final"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                fail(name, "must be in [0, 1]")
+        if not 0.0 < self.epsilon_decay_fraction <= 1.0:
+            fail("epsilon_decay_fraction", "must be in (0, 1]")
+        if self.epsilon_schedule not in _EPSILON_SCHEDULES:
+            fail("epsilon_schedule", f"must be one of {', '.join(_EPSILON_SCHEDULES)}")
+        if self.history_every > self.episodes:
+            fail("history_every", f"must be <= episodes ({self.episodes})")
+
+    @property
+    def num_history(self) -> int:
+        """Tables kept: before training and after every ``history_every`` episodes."""
+        return self.episodes // self.history_every + 1
+
+    @property
+    def history_episodes(self) -> np.ndarray:
+        """``int [H]``: episodes finished when each history table was taken."""
+        return np.arange(self.num_history, dtype=np.int64) * self.history_every
+
+    def replace(self, **changes: Any) -> QLearningConfig:
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict[str, Any]:
+        return dataclasses.asdict(self)
+
+
+@dataclasses.dataclass
+class TabularResult:
+    """Per-seed results of ``train_tabular``; every array has a leading seed axis ``[S, ...]``.
+
+    ``F`` is the maze's ``num_free_cells``; tables are indexed ``[cell, goal, action]``.
+    """
+
+    env_id: str
+    config: QLearningConfig
+    env_params: MazeParams  # the parameters trained on (host arrays)
+    seeds: np.ndarray  # int64 [S]
+    episode_returns: np.ndarray  # float32 [S, episodes]: undiscounted return
+    episode_lengths: np.ndarray  # int32 [S, episodes]: steps taken
+    episode_reached_goal: np.ndarray  # bool [S, episodes]: the episode terminated at the goal
+    q_table: np.ndarray  # float32 [S, F, F, 4]: after the last episode
+    q_history: np.ndarray  # float32 [S, H, F, F, 4]: after config.history_episodes
+    wall_time: float = float("nan")
+
+    @property
+    def num_seeds(self) -> int:
+        return len(self.seeds)
+
+    @property
+    def history_episodes(self) -> np.ndarray:
+        return self.config.history_episodes
+
+    _ARRAYS: ClassVar[tuple[str, ...]] = (
+        "seeds",
+        "episode_returns",
+        "episode_lengths",
+        "episode_reached_goal",
+        "q_table",
+        "q_history",
+    )
+
+    def save(self, path: str | os.PathLike) -> Path:
+        """One ``.npz`` (no pickle), written atomically; ``load`` reads it back."""
+        from jaxdqn.results import atomic_write
+
+        meta = {
+            "env_id": self.env_id,
+            "config": self.config.to_dict(),
+            "env_params": {
+                f.name: np.asarray(getattr(self.env_params, f.name)).item()
+                for f in dataclasses.fields(self.env_params)
+            },
+            "wall_time": self.wall_time,
+        }
+        buffer = io.BytesIO()
+        arrays = {name: np.asarray(getattr(self, name)) for name in self._ARRAYS}
+        np.savez(buffer, meta=np.asarray(json.dumps(meta)), **arrays)
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        atomic_write(path, buffer.getvalue())
+        return path
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> TabularResult:
+        with np.load(path, allow_pickle=False) as data:
+            meta = json.loads(str(data["meta"]))
+            arrays = {name: np.asarray(data[name]) for name in cls._ARRAYS}
+        return cls(
+            env_id=meta["env_id"],
+            config=QLearningConfig(**meta["config"]),
+            env_params=MazeParams(**meta["env_params"]),
+            wall_time=float(meta["wall_time"]),
+            **arrays,
+        )
+
+
+# --------------------------------------------------------------------------------------------
+# Resolving inputs
+# --------------------------------------------------------------------------------------------
+
+
+def resolve_maze(env: Any) -> tuple[str, Maze, MazeParams]:
+    """``(env_id, maze, params)`` from ``"Maze-v0"``, an ``(env, params)`` pair or a ``Maze``."""
+    from jaxdqn.train import resolve_env
+
+    env_id, environment, params = resolve_env(env)
+    if not isinstance(environment, Maze):
+        raise ValueError(
+            f"tabular Q-learning needs a Maze-v0 environment (a table over free cells), "
+            f"got {type(environment).__name__}"
+        )
+    if any(np.ndim(leaf) for leaf in jax.tree.leaves(params)):
+        raise ValueError("tabular Q-learning takes scalar MazeParams (one setting per run)")
+    return env_id, environment, params
+
+
+def epsilon_at(config: QLearningConfig, episode: jax.Array) -> jax.Array:
+    """ε used throughout episode ``episode`` (0-based)."""
+    if config.epsilon_schedule == "constant":
+        return jnp.float32(config.epsilon)
+    decay_episodes = max(config.episodes * config.epsilon_decay_fraction, 1.0)
+    progress = jnp.minimum(episode / decay_episodes, 1.0)
+    return jnp.float32(config.epsilon + progress * (config.epsilon_final - config.epsilon))
+
+
+def _time_limit(params: MazeParams) -> int:
+    return int(np.asarray(params.max_steps_in_episode))
+
+
+def _state_cells(env: Maze, state: MazeState) -> tuple[jax.Array, jax.Array]:
+    cell = env.cell_index(state.position[0], state.position[1])
+    goal = env.cell_index(state.goal[0], state.goal[1])
+    return cell, goal
+
+
+def _greedy_with_random_ties(key: jax.Array, q_row: jax.Array) -> jax.Array:
+    """An action of maximal ``q_row [4]``, uniformly among ties."""
+    noise = jax.random.uniform(key, q_row.shape)
+    return jnp.argmax(jnp.where(q_row == q_row.max(), noise, -1.0))
+
+
+# --------------------------------------------------------------------------------------------
+# One seed
+# --------------------------------------------------------------------------------------------
+
+
+def _episode(
+    env: Maze,
+    params: MazeParams,
+    config: QLearningConfig,
+    limit: int,
+    seed_key: jax.Array,
+    q: jax.Array,
+    episode: jax.Array,
+) -> tuple[jax.Array, tuple[jax.Array, jax.Array, jax.Array]]:
+    """One ε-greedy episode of one seed: ``q [F, F, 4] -> (q, (return, length, reached))``.
+
+    ``episode`` is unbatched (shared by all seeds of a batch)."""
+    episode_key = jax.random.fold_in(seed_key, episode)
+    _, state = env.reset_env(jax.random.fold_in(episode_key, 0), params)
+    eps = epsilon_at(config, episode)
+    gamma = jnp.float32(config.gamma)
+    alpha = jnp.float32(config.alpha)
+
+    def step(carry, t):
+        q, state, done, episode_return, length, reached = carry
+        key = jax.random.fold_in(episode_key, t + 1)
+        key_explore, key_random, key_tie, key_env = jax.random.split(key, 4)
+        cell, goal = _state_cells(env, state)
+        greedy = _greedy_with_random_ties(key_tie, q[cell, goal])
+        explore = jax.random.uniform(key_explore) < eps
+        action = jnp.where(explore, jax.random.randint(key_random, (), 0, 4), greedy)
+        _, next_state, reward, terminated, _ = env.step_env(key_env, state, action, params)
+        terminated = jnp.asarray(terminated, bool)
+        truncated = env.is_truncated(next_state, params) & ~terminated
+        next_cell, _ = _state_cells(env, next_state)
+        # Termination: no bootstrap. Truncation: bootstrap from the real next state.
+        bootstrap = jnp.where(terminated, 0.0, gamma * q[next_cell, goal].max())
+        target = reward + bootstrap
+        old = q[cell, goal, action]
+        active = ~done
+        q = q.at[cell, goal, action].set(jnp.where(active, old + alpha * (target - old), old))
+        episode_return = episode_return + jnp.where(active, reward, 0.0)
+        length = length + active.astype(jnp.int32)
+        reached = reached | (active & terminated)
+        done = done | terminated | truncated
+        return (q, next_state, done, episode_return, length, reached), None
+
+    init = (q, state, jnp.bool_(False), jnp.float32(0.0), jnp.int32(0), jnp.bool_(False))
+    steps = jnp.arange(limit, dtype=jnp.int32)
+    (q, _, _, episode_return, length, reached), _ = jax.lax.scan(step, init, steps)
+    return q, (episode_return, length, reached)
+
+
+# Compiled functions, shared by every call with the same maze layout and static settings
+# (``MazeParams`` are traced arguments, so the three randomization settings of a layout share
+# one compilation).
+_COMPILED: dict[tuple, Any] = {}
+
+
+def _cached(key: tuple, build):
+    if key not in _COMPILED:
+        _COMPILED[key] = build()
+    return _COMPILED[key]
+
+
+def _maze_key(env: Maze) -> tuple:
+    return (type(env), env.layout, env.cell_px)
+
+
+def _make_train(env: Maze, config: QLearningConfig, limit: int, num_devices: int):
+    """``(seeds int32 [S], params) -> (q [S,F,F,4], history [S,H,F,F,4], returns [S,E],
+    lengths [S,E], reached [S,E])``; ``S`` a multiple of ``num_devices``, split over them."""
+    num_cells = env.num_free_cells
+    every = config.history_every
+    blocks = config.episodes // every
+    remainder = config.episodes - blocks * every
+
+    def run_episodes(q, seed_keys, params, first_episode, count):
+        def body(q, e):
+            return jax.vmap(lambda k, table: _episode(env, params, config, limit, k, table, e))(
+                seed_keys, q
+            )
+
+        episodes = first_episode + jnp.arange(count, dtype=jnp.int32)
+        return jax.lax.scan(body, q, episodes)  # logs [count, S]
+
+    def train_block(seeds, params):
+        seed_keys = jax.vmap(jax.random.key)(seeds)
+        q0 = jnp.full((seeds.shape[0], num_cells, num_cells, 4), config.initial_q, jnp.float32)
+
+        def block(q, b):
+            q, logs = run_episodes(q, seed_keys, params, b * every, every)
+            return q, (q, logs)
+
+        q, (history, logs) = jax.lax.scan(block, q0, jnp.arange(blocks, dtype=jnp.int32))
+        # [blocks, every, S] -> [blocks * every, S]
+        logs = jax.tree.map(lambda x: x.reshape((blocks * every, *x.shape[2:])), logs)
+        if remainder:
+            q, tail = run_episodes(q, seed_keys, params, blocks * every, remainder)
+            logs = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), logs, tail)
+        history = jnp.concatenate([q0[None], history])  # [H, S, ...]
+        returns, lengths, reached = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), logs)
+        return q, jnp.swapaxes(history, 0, 1), returns, lengths, reached
+
+    return train_block
+
+
+def _compiled_train(env: Maze, config: QLearningConfig, limit: int, devices: list) -> Any:
+    def build():
+        train_block = _make_train(env, config, limit, len(devices))
+        if len(devices) == 1:
+            return jax.jit(train_block)
+        # Each device runs the one-device program on its own block of seeds.
+        mesh = Mesh(np.asarray(devices), ("seeds",))
+        sharded = jax.shard_map(
+            train_block,
+            mesh=mesh,
+            in_specs=(P("seeds"), P()),
+            out_specs=P("seeds"),
+            check_vma=False,
+        )
+        return jax.jit(sharded)
+
+    key = ("train", _maze_key(env), config, limit, tuple(d.id for d in devices))
+    return _cached(key, build)
+
+
+def train_tabular(
+    config: QLearningConfig,
+    env: Any = "Maze-v0",
+    seeds: int | Sequence[int] = 32,
+    *,
+    devices: Sequence[jax.Device] | None = None,
+) -> TabularResult:
+    """Tabular Q-learning, one table per seed, all seeds in one jitted computation.
+
+    Args:
+      config: the run's hyperparameters.
+      env: ``"Maze-v0"``, an ``(env, params)`` pair from ``jaxdqn.make`` (any layout, any of
+        ``random_start`` / ``random_goal`` / ``sub_goal``), or a ``Maze`` (default params).
+      seeds: a count (seeds ``0 .. n-1``) or a list of distinct ints.
+      devices: the seeds are split into equal contiguous blocks, one per device (default:
+        all local devices, so both cores of a 2-core CPU work; the last block is padded by
+        repeating the last seed). A seed's numbers do not depend on the split.
+    """
+    from jaxdqn.train import resolve_seeds
+
+    if not isinstance(config, QLearningConfig):
+        raise ValueError(f"config must be a QLearningConfig, got {type(config).__name__}")
+    env_id, maze, params = resolve_maze(env)
+    maze.check_params(params)
+    seed_values = resolve_seeds(seeds)
+    devices = list(jax.devices() if devices is None else devices)
+    devices = devices[: len(seed_values)] or devices[:1]
+    padded = -(-len(seed_values) // len(devices)) * len(devices)
+    padded_seeds = np.concatenate(
+        [seed_values, np.repeat(seed_values[-1:], padded - len(seed_values))]
+    ).astype(np.int32)
+    train = _compiled_train(maze, config, _time_limit(params), devices)
+    traced_params = jax.tree.map(jnp.asarray, params)
+    start = time.perf_counter()
+    outputs = jax.device_get(train(jnp.asarray(padded_seeds), traced_params))
+    wall_time = time.perf_counter() - start
+    q, history, returns, lengths, reached = (np.asarray(x)[: len(seed_values)] for x in outputs)
+    return TabularResult(
+        env_id=env_id,
+        config=config,
+        env_params=jax.device_get(params),
+        seeds=seed_values,
+        episode_returns=returns,
+        episode_lengths=lengths,
+        episode_reached_goal=reached,
+        q_table=q,
+        q_history=history,
+        wall_time=wall_time,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Greedy policies: success over every start (and goal), rollouts for animation
+# --------------------------------------------------------------------------------------------
+
+
+def start_goal_pairs(env: Maze, params: MazeParams) -> np.ndarray:
+    """``int [P, 2]``: every ``(start cell, goal cell)`` the environment's reset can draw.
+
+    Fixed start and goal: the one pair ``(S, G)``. ``random_start``: every start other than
+    ``G``. ``random_goal``: every goal other than ``S`` from ``S``. Both: every ordered pair
+    of distinct free cells.
+    """
+    cells = np.arange(env.num_free_cells)
+    start = int(env.cell_index_map[env.start_cell[1], env.start_cell[0]])
+    goal = int(env.cell_index_map[env.goal_cell[1], env.goal_cell[0]])
+    random_start = bool(np.asarray(params.random_start))
+    random_goal = bool(np.asarray(params.random_goal))
+    goals = cells if random_goal else [goal]
+    starts = cells if random_start else [start]
+    pairs = [(s, g) for g in goals for s in starts if s != g]
+    return np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+
+
+def next_cell_table(env: Maze) -> np.ndarray:
+    """``int [F, 4]``: the free cell reached by each action from each free cell."""
+    positions = jnp.asarray(env.free_cells)
+    actions = jnp.arange(4)
+    moved = jax.vmap(lambda p: jax.vmap(lambda a: env.next_position(p, a))(actions))(positions)
+    return np.asarray(env.cell_index(moved[..., 0], moved[..., 1]))
+
+
+def greedy_success_of_tables(
+    env: Maze, params: MazeParams, q_tables: Any, pairs: np.ndarray | None = None
+) -> np.ndarray:
+    """``bool [..., P]``: does the greedy policy (``argmax_a``, first on ties) of each table
+    ``q_tables [..., F, F, 4]`` reach the goal within ``max_steps_in_episode`` steps, for
+    every pair of ``pairs [P, 2]`` (default ``start_goal_pairs(env, params)``)?"""
+    pairs = start_goal_pairs(env, params) if pairs is None else np.asarray(pairs)
+    q_tables = np.asarray(q_tables, np.float32)
+    lead = q_tables.shape[:-3]
+    flat = q_tables.reshape((-1, *q_tables.shape[-3:]))
+    if flat.shape[0] == 0 or len(pairs) == 0:
+        return np.zeros((*lead, len(pairs)), bool)
+    limit = _time_limit(params)
+
+    def build():
+        moves = jnp.asarray(next_cell_table(env))
+
+        def success(q, starts, goals):  # [F, F, 4] -> [P]
+            policy = jnp.argmax(q, axis=-1)  # [F, F]: action of (cell, goal)
+
+            def step(carry, _):
+                cell, reached = carry
+                cell = moves[cell, policy[cell, goals]]
+                return (cell, reached | (cell == goals)), None
+
+            init = (starts, jnp.zeros(starts.shape, bool))
+            (_, reached), _ = jax.lax.scan(step, init, None, length=limit)
+            return reached
+
+        return jax.jit(
+            lambda tables, starts, goals: jax.lax.map(
+                lambda q: success(q, starts, goals), tables, batch_size=64
+            )
+        )
+
+    fn = _cached(("greedy_success", _maze_key(env), limit), build)
+    out = fn(flat, jnp.asarray(pairs[:, 0], jnp.int32), jnp.asarray(pairs[:, 1], jnp.int32))
+    return np.asarray(out).reshape((*lead, len(pairs)))
+
+
+def greedy_success(
+    result: TabularResult, env: Any = None, *, over_history: bool = False
+) -> np.ndarray:
+    """Greedy success of every seed's final table, ``bool [S, P]`` (``over_history``: of
+    every history table, ``bool [S, H, P]``), for every pair of ``start_goal_pairs``.
+
+    ``env`` defaults to ``result.env_id`` with the parameters trained on; pass the
+    ``(env, params)`` pair for a custom layout.
+    """
+    if env is None:
+        from jaxdqn.envs import make
+
+        maze, _ = make(result.env_id)
+        params = result.env_params
+    else:
+        _, maze, params = resolve_maze(env)
+    tables = result.q_history if over_history else result.q_table
+    if tables.shape[-3] != maze.num_free_cells:
+        raise ValueError(
+            f"the tables have {tables.shape[-3]} cells but the maze has {maze.num_free_cells}: "
+            "pass the (env, params) pair the result was trained on"
+        )
+    return greedy_success_of_tables(maze, params, tables)
+
+
+def rollout(
+    env: Maze,
+    params: MazeParams,
+    q_table: Any,
+    key: jax.Array,
+    epsilon: float = 0.0,
+) -> tuple[MazeState, int]:
+    """One episode of the ε-greedy policy of ``q_table [F, F, 4]`` from ``env.reset(key)``.
+
+    Returns ``(states, length)``: the states ``[T + 1]`` (leaves stacked on a leading axis)
+    from the reset on, ``T`` the time limit, of which the first ``length + 1`` are the
+    episode (the last one is repeated after it ends). For the trajectory animations
+    (``env.render`` of each state)."""
+    limit = _time_limit(params)
+
+    def build():
+        def run(q_table, key, epsilon, params):
+            _, state = env.reset_env(jax.random.fold_in(key, 0), params)
+
+            def step(carry, t):
+                state, done, length = carry
+                k = jax.random.fold_in(key, t + 1)
+                key_explore, key_random, key_tie, key_env = jax.random.split(k, 4)
+                cell, goal = _state_cells(env, state)
+                greedy = _greedy_with_random_ties(key_tie, q_table[cell, goal])
+                explore = jax.random.uniform(key_explore) < epsilon
+                action = jnp.where(explore, jax.random.randint(key_random, (), 0, 4), greedy)
+                _, next_state, _, terminated, _ = env.step_env(key_env, state, action, params)
+                next_state = jax.tree.map(lambda a, b: jnp.where(done, a, b), state, next_state)
+                length = length + (~done).astype(jnp.int32)
+                done = done | terminated | env.is_truncated(next_state, params)
+                return (next_state, done, length), next_state
+
+            init = (state, jnp.bool_(False), jnp.int32(0))
+            (_, _, length), states = jax.lax.scan(step, init, jnp.arange(limit))
+            states = jax.tree.map(
+                lambda first, rest: jnp.concatenate([first[None], rest]), state, states
+            )
+            return states, length
+
+        return jax.jit(run)
+
+    fn = _cached(("rollout", _maze_key(env), limit), build)
+    states, length = jax.device_get(
+        fn(
+            jnp.asarray(q_table, jnp.float32),
+            key,
+            jnp.float32(epsilon),
+            jax.tree.map(jnp.asarray, params),
+        )
+    )
+    return states, int(length)
+
+
+def state_values(q_tables: Any, goal_cell: int) -> np.ndarray:
+    """``max_a Q(cell, goal_cell, a)``: ``[..., F, F, 4] -> [..., F]``."""
+    return np.asarray(q_tables)[..., :, goal_cell, :].max(axis=-1)
+
+
+def values_on_grid(env: Maze, values: np.ndarray) -> np.ndarray:
+    """Free-cell values ``[..., F]`` on the grid ``[..., height, width]`` (walls ``nan``)."""
+    values = np.asarray(values, np.float64)
+    grid = np.full((*values.shape[:-1], env.height, env.width), np.nan)
+    grid[..., env.free_cells[:, 1], env.free_cells[:, 0]] = values
+    return grid
+
+
+__all__ = [
+    "QLearningConfig",
+    "TabularResult",
+    "epsilon_at",
+    "greedy_success",
+    "greedy_success_of_tables",
+    "next_cell_table",
+    "rollout",
+    "start_goal_pairs",
+    "state_values",
+    "train_tabular",
+    "values_on_grid",
+]
