@@ -17,7 +17,7 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.wrappers import TimeLimit
 
 import jaxdqn
-from jaxdqn.envs import gym_adapter
+from jaxdqn.envs import CORE_ENV_IDS, gym_adapter
 from jaxdqn.envs.gym_adapter import GymnasiumEnv, JaxVectorEnv, register_gymnasium_envs
 
 MAX_STEPS = 6  # max_steps_in_episode for the rollouts: many episodes in few steps
@@ -33,7 +33,8 @@ def _env_param(env_id: str):
     return env_id
 
 
-ENV_PARAMS = [_env_param(env_id) for env_id in jaxdqn.ENV_IDS]
+# Brax environments are checked in test_brax.py: their compilations take tens of seconds.
+ENV_PARAMS = [_env_param(env_id) for env_id in CORE_ENV_IDS]
 
 
 def _gymnasium_warnings(caught) -> list[str]:

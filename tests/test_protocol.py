@@ -17,6 +17,7 @@ import numpy as np
 import pytest
 
 import jaxdqn
+from jaxdqn.envs import CORE_ENV_IDS
 
 NUM_ENVS = 8
 ROLLOUT_STEPS = 100  # both rollouts: one compilation serves the two
@@ -41,7 +42,8 @@ def _case_param(source: str, env_id: str):
     return pytest.param(case, id=f"{source}:{env_id}" if source != "jaxdqn" else env_id)
 
 
-CASES = [_case_param("jaxdqn", env_id) for env_id in jaxdqn.ENV_IDS] + [
+# Brax environments are checked in test_brax.py: their compilations take tens of seconds.
+CASES = [_case_param("jaxdqn", env_id) for env_id in CORE_ENV_IDS] + [
     _case_param("gymnax", "CartPole-v1")
 ]
 

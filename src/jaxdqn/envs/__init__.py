@@ -21,6 +21,8 @@ _REGISTRY: dict[str, tuple[str, str, dict[str, Any]]] = {
 }
 
 ENV_IDS: tuple[str, ...] = tuple(_REGISTRY)
+#: The ids that need no optional extra (the Brax ones need ``pip install jaxdqn[brax]``).
+CORE_ENV_IDS: tuple[str, ...] = tuple(i for i in ENV_IDS if not i.startswith("Brax"))
 
 
 def make(env_id: str, **overrides: Any) -> tuple[Environment, EnvParams]:
@@ -35,7 +37,13 @@ def make(env_id: str, **overrides: Any) -> tuple[Environment, EnvParams]:
     if env_id not in _REGISTRY:
         raise ValueError(f"unknown env_id {env_id!r}; valid ids: {', '.join(ENV_IDS)}")
     module_name, class_name, fixed = _REGISTRY[env_id]
-    cls = getattr(importlib.import_module(module_name), class_name)
+    try:
+        module = importlib.import_module(module_name)
+    except ModuleNotFoundError as error:
+        if error.name and error.name.split(".")[0] == "brax":
+            raise ValueError(f"{env_id} needs Brax: pip install 'jaxdqn[brax]'") from error
+        raise
+    cls = getattr(module, class_name)
     ctor_names = [
         name
         for name, p in inspect.signature(cls.__init__).parameters.items()
@@ -62,6 +70,7 @@ def make(env_id: str, **overrides: Any) -> tuple[Environment, EnvParams]:
 
 
 __all__ = [
+    "CORE_ENV_IDS",
     "ENV_IDS",
     "Box",
     "Discrete",

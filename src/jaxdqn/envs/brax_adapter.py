@@ -1,0 +1,640 @@
+"""Brax environments with discrete actions: ``BraxDiscrete``, ``BraxReacher-v0``, ``BraxReach-v0``.
+
+``BraxDiscrete(brax_env_or_name, backend=..., bins=..., mode=..., max_steps_in_episode=...)``
+wraps a *raw* Brax environment (``brax.envs.get_environment(name, backend=...)`` or a
+``brax.envs.Env`` instance) as a jaxdqn ``Environment`` (gymnax v1.0 protocol, see
+``core.py``) with a ``Discrete`` action set. The choices:
+
+- **Actions.** Each action dimension takes a value from ``bins`` (default ``(-1, 0, 1)``:
+  Brax's actuators take controls in ``[-1, 1]`` and clip outside it). ``action_table`` (numpy
+  float32 ``[num_actions, action_size]``) lists the continuous action of every discrete one;
+  ``continuous_action(a)`` looks it up (jittable).
+
+  - ``mode="product"`` (default): every combination, ``len(bins) ** action_size`` actions,
+    in ``itertools.product`` order (the last dimension varies fastest). Refused with a
+    ``ValueError`` above ``MAX_PRODUCT_ACTIONS = 4096`` (a Q-network head that wide is not
+    what DQN is for; use ``"one_at_a_time"``).
+  - ``mode="one_at_a_time"``: the lecture's "which joint and by how much" (``SEED_SYSTEMS.md``
+    §2): one dimension takes a bin, the others are held at 0. When ``0`` is a bin, action 0
+    is the single no-op (all zeros) and action ``1 + j * (len(bins) - 1) + k`` sets dimension
+    ``j`` to the ``k``-th nonzero bin: ``action_size * (len(bins) - 1) + 1`` actions. The
+    ``action_size`` identical no-ops of a plain joint × bin table are merged into one, so no
+    two actions are the same. Without a ``0`` bin, action ``j * len(bins) + k`` sets dimension
+    ``j`` to ``bins[k]``: ``action_size * len(bins)`` actions.
+
+- **Episodes are jaxdqn's.** The adapter applies none of Brax's wrappers (``EpisodeWrapper``,
+  ``AutoResetWrapper``, ``VmapWrapper``...; a Brax env wrapped in one is refused): the time
+  limit is ``state.time`` against ``params.max_steps_in_episode``, and the base class resets
+  from a fresh key in the step that ends an episode, returning ``info["final_observation"]``.
+- **Done mapping.** Brax's ``state.done`` (a float, set by a raw env on a real termination
+  such as a hopper falling) becomes ``terminated = done != 0``. A raw Brax env never
+  truncates (truncation is ``EpisodeWrapper``'s ``info["truncation"]``, not applied), so
+  ``truncated`` comes only from jaxdqn's time limit and the two are exclusive as the protocol
+  requires. The step key is unused: Brax's step is deterministic.
+- **State.** ``BraxEnvState.brax_state`` is Brax's ``State`` pytree (pipeline state, obs,
+  reward, done, metrics, info), ``time`` the step count. Brax's step updates
+  ``state.metrics`` in place, so the adapter hands it a copy of the dict; the stepped state's
+  leaves are cast to the dtypes of the state it came from, so a ``lax.scan`` carry keeps its
+  type whatever the env promotes. ``info`` holds Brax's ``metrics`` (reacher:
+  ``reward_dist``, ``reward_ctrl``).
+- **Observation** ``float32 [observation_size]``: Brax's ``state.obs`` cast to float32, declared
+  as ``Box(-OBSERVATION_BOUND, OBSERVATION_BOUND)`` with ``OBSERVATION_BOUND = 1e30``: Brax
+  declares no bounds, and the bound is finite because Gymnasium's ``check_env`` warns about
+  infinite ones (and a float32 ``Box.sample`` over ``±inf`` is nan). Envs whose observation is
+  a dict are refused.
+- **Reward** Brax's ``state.reward`` as float32.
+- **render** draws a top-down (``render_plane="xy"``; ``"xz"`` suits the planar walkers) frame
+  in pure JAX: the bodies of ``pipeline_state.x.pos`` as dots and every body-to-parent link
+  as a segment, ``uint8 [render_size, render_size, 3]``. With ``view_radius=None`` the view
+  follows the bodies (centred on their mean, scaled to fit); a number fixes it around the
+  origin.
+- **Default backend: ``"spring"``.** Measured on the 2-core CPU at batch 64 on reacher:
+  spring ~84k steps/s, positional 33k, mjx 23k, generalized 10k; a jitted reset + step
+  compiled in 7 s with spring and 17 s with mjx (same loaded machine, one run each). DQN on CPU is paid in environment steps and
+  compiles, so spring wins. The maintenance argument does not separate them: Brax warns that
+  its System, pipelines *and environments* are unmaintained whatever the backend (the
+  warning comes from ``brax.io.mjcf.load``; the adapter silences that one warning, said
+  here once), and ``backend="mjx"`` still runs Brax's env code. Brax's own envs also raise
+  a DeprecationWarning (``Data.ncon``) each time a step is traced; the adapter silences it
+  around its calls into Brax. Pass ``backend="mjx"`` for
+  MuJoCo's physics (reacher's dynamics differ by backend: Brax sets gear 25 and a 5 ms
+  timestep × 4 frames for spring/positional, gear 200 and 10 ms × 2 frames otherwise).
+
+``BraxReacher-v0``: Brax's ``reacher`` through ``BraxDiscrete`` (Brax's reward and
+observation), ``product`` of ``(-1, 0, 1)`` = 9 actions, 50 steps per episode (Gymnasium's
+Reacher limit), the view fixed on the ±0.3 m arena with the fingertip (orange) and target (red).
+
+``BraxReach-v0``: the lecture's Reach task (``Reach-v0``, ``reach.py``) on Brax's reacher arm,
+moved by discretized torques instead of set on a grid of angles. What is the same: a planar
+2-link arm, its end point to a random target, the reward functions ``REWARD_FUNCTIONS``
+selected by ``reward_fn`` with distances in units of the reach (``negative_distance`` =
+``-d``, ``distance_improvement`` = ``d_prev - d``, ``sparse`` = ``d <= success_radius``),
+``success_radius = 0.1`` reaches, ``terminate_on_success`` (default off), the target drawn as
+the end point of a uniformly random joint configuration (always reachable), a random start
+drawn independently (``random_initial_joints``), and the first 8 observation entries
+``[cos θ0, cos θ1, sin θ0, sin θ1, target_x, target_y, end_x, end_y]`` with positions divided
+by the reach. What differs:
+
+- the arm is Brax's: links 0.1 m and 0.11 m (base to elbow, elbow to fingertip), reach
+  ``R = 0.21`` m; the elbow joint is limited to ``|θ1| <= 3.0`` rad (Reach-v0's wraps), so
+  target and start configurations draw ``θ0`` uniform in ``[-π, π)`` and ``θ1`` uniform in
+  ``[-3, 3]``; ``random_initial_joints=False`` starts stretched along +x (Reach-v0:
+  ``initial_joints``); the arm starts at rest;
+- actions are torques: ``mode="one_at_a_time"`` over bins ``(-1, -0.25, 0, 0.25, 1)`` by
+  default, 2 × 4 + 1 = 9 actions (Reach-v0: 2 joints × 5 increments = 10, two of them
+  identical no-ops); the arm has inertia, so the state includes velocity;
+- the observation has two more entries, the joint velocities ``qd / 10`` (rad/s ÷ 10),
+  bounded only by ``OBSERVATION_BOUND`` (10 entries; the first 8 in ``[-1, 1]``);
+- episodes last 50 steps (Reach-v0: 30): with Brax's dt of 0.02 s and spring's torques, a
+  half turn from rest to rest takes about 36 steps;
+- the end point is the simulated fingertip (Brax's ``x`` of the second link, offset 0.11 m),
+  not forward kinematics of the joint angles (spring's joints are stiff springs, so they
+  agree only approximately);
+- Brax's own reward (``-|tip - target| - |u|²`` in metres) is replaced, and the action cost
+  is dropped, as in Reach-v0.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import itertools
+import math
+import warnings
+from collections.abc import Sequence
+from typing import Any
+
+import brax.envs
+import jax
+import jax.numpy as jnp
+import numpy as np
+from brax import math as brax_math
+from brax.envs.base import Env as BraxEnv
+from brax.envs.base import State as BraxState
+from brax.envs.base import Wrapper as BraxWrapper
+from flax import struct
+
+from jaxdqn.envs.core import Box, Environment, EnvParams, EnvState
+from jaxdqn.envs.reach import REWARD_FUNCTIONS, reward_fn_index
+
+#: The declared observation bound: finite (see the module docstring), far beyond physics.
+OBSERVATION_BOUND = 1e30
+#: The most actions ``mode="product"`` may make.
+MAX_PRODUCT_ACTIONS = 4096
+MODES: tuple[str, ...] = ("product", "one_at_a_time")
+BACKENDS: tuple[str, ...] = ("spring", "positional", "generalized", "mjx")
+#: Spring: the fastest on CPU; see the module docstring.
+DEFAULT_BACKEND = "spring"
+#: Brax wrappers that own episodes, resets or batching: jaxdqn's protocol does these itself.
+REFUSED_WRAPPERS: tuple[str, ...] = (
+    "EpisodeWrapper",
+    "AutoResetWrapper",
+    "VmapWrapper",
+    "EvalWrapper",
+    "DomainRandomizationVmapWrapper",
+)
+_UNMAINTAINED_WARNING = r"Brax System, piplines and environments are not actively"
+
+
+@contextlib.contextmanager
+def _quiet_brax_trace():
+    """Silence the DeprecationWarning Brax's contact code raises (MJX's ``Data.ncon``) each
+    time a step or reset is traced: it is Brax's to fix and says nothing to a jaxdqn user."""
+    with warnings.catch_warnings():
+        warnings.filterwarnings(
+            "ignore", message=r"Accessing `ncon` directly", category=DeprecationWarning
+        )
+        yield
+
+
+def make_action_table(action_size: int, bins: Sequence[float], mode: str) -> np.ndarray:
+    """The continuous action of every discrete action: float32 ``[num_actions, action_size]``.
+
+    See the module docstring for the order of each ``mode``.
+    """
+    bins = [float(b) for b in bins]
+    if mode == "product":
+        num_actions = len(bins) ** action_size
+        if num_actions > MAX_PRODUCT_ACTIONS:
+            raise ValueError(
+                f"mode='product' with {len(bins)} bins and action_size={action_size} makes "
+                f"{num_actions} actions, above MAX_PRODUCT_ACTIONS={MAX_PRODUCT_ACTIONS}; "
+                "use mode='one_at_a_time' or fewer bins"
+            )
+        return np.asarray(list(itertools.product(bins, repeat=action_size)), np.float32)
+    if mode == "one_at_a_time":
+        moves = [b for b in bins if b != 0.0]
+        rows = [np.zeros(action_size, np.float32)] if len(moves) < len(bins) else []
+        for dim in range(action_size):
+            for value in moves:
+                row = np.zeros(action_size, np.float32)
+                row[dim] = value
+                rows.append(row)
+        return np.stack(rows).astype(np.float32)
+    raise ValueError(f"mode={mode!r} is not a mode; valid: {', '.join(MODES)}")
+
+
+def _check_bins(bins: Any) -> tuple[float, ...]:
+    if isinstance(bins, (str, bytes)) or not isinstance(bins, (Sequence, np.ndarray)):
+        raise ValueError(f"bins must be a sequence of floats, got {bins!r}")
+    try:
+        values = tuple(float(b) for b in bins)
+    except (TypeError, ValueError):
+        raise ValueError(f"bins must be a sequence of floats, got {bins!r}") from None
+    if not values or not all(math.isfinite(v) for v in values):
+        raise ValueError(f"bins must be a non-empty sequence of finite floats, got {bins!r}")
+    if len(set(values)) != len(values):
+        raise ValueError(f"bins must be distinct, got {bins!r}")
+    return values
+
+
+def _raw_brax_env(brax_env_or_name: Any, backend: str | None) -> BraxEnv:
+    """The raw Brax env named (made with ``backend``) or given (checked, ``backend`` must match)."""
+    if backend is not None and backend not in BACKENDS:
+        raise ValueError(f"backend={backend!r} is not a Brax backend; valid: {', '.join(BACKENDS)}")
+    if isinstance(brax_env_or_name, str):
+        names = sorted(brax.envs._envs)  # Brax's registry; it has no public listing
+        if brax_env_or_name not in names:
+            raise ValueError(
+                f"brax_env_or_name={brax_env_or_name!r} is not a Brax environment; "
+                f"valid: {', '.join(names)}"
+            )
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", message=_UNMAINTAINED_WARNING)
+            return brax.envs.get_environment(brax_env_or_name, backend=backend or DEFAULT_BACKEND)
+    if not isinstance(brax_env_or_name, BraxEnv):
+        raise ValueError(
+            f"brax_env_or_name must be a Brax env name or a brax.envs.Env, got {brax_env_or_name!r}"
+        )
+    env = brax_env_or_name
+    while isinstance(env, BraxWrapper):
+        if type(env).__name__ in REFUSED_WRAPPERS:
+            raise ValueError(
+                f"brax_env_or_name is wrapped in Brax's {type(env).__name__}: jaxdqn does the "
+                "episodes, resets and batching itself; pass the raw env "
+                "(brax.envs.get_environment(name), or env.unwrapped)"
+            )
+        env = env.env
+    if backend is not None and backend != brax_env_or_name.backend:
+        raise ValueError(
+            f"backend={backend!r} differs from the given Brax env's {brax_env_or_name.backend!r}; "
+            "leave backend out when passing an env"
+        )
+    return brax_env_or_name
+
+
+# ----------------------------------------------------------------- drawing
+
+
+def _segment_distance(cols: jax.Array, rows: jax.Array, segments: jax.Array) -> jax.Array:
+    """Distance of every pixel to the nearest of ``segments`` [S, 2, 2] (col, row): [H, W]."""
+    nearest_sq = jnp.full(jnp.broadcast_shapes(cols.shape, rows.shape), jnp.inf)
+    for k in range(segments.shape[0]):  # S is static and small
+        start, delta = segments[k, 0], segments[k, 1] - segments[k, 0]
+        length_sq = jnp.maximum(delta[0] ** 2 + delta[1] ** 2, 1e-12)
+        from_col, from_row = cols - start[0], rows - start[1]
+        t = jnp.clip((from_col * delta[0] + from_row * delta[1]) / length_sq, 0.0, 1.0)
+        distance_sq = (from_col - t * delta[0]) ** 2 + (from_row - t * delta[1]) ** 2
+        nearest_sq = jnp.minimum(nearest_sq, distance_sq)
+    return jnp.sqrt(nearest_sq)
+
+
+def _draw(
+    size: int,
+    segments: jax.Array,
+    dots: Sequence[tuple[jax.Array, float, tuple[int, int, int]]],
+) -> jax.Array:
+    """White frame, blue ``segments`` [S, 2, 2] and ``dots`` (points [P, 2], radius, colour),
+    all in pixels (col, row), anti-aliased over one pixel: uint8 [size, size, 3]."""
+    axis = jnp.arange(size, dtype=jnp.float32)
+    cols, rows = axis[None, :], axis[:, None]
+    px = size / 128.0
+    layers = []
+    if segments.shape[0]:
+        layers.append((_segment_distance(cols, rows, segments), 2.0 * px, (40, 80, 200)))
+    for points, radius, color in dots:
+        distance = jnp.full((size, size), jnp.inf)
+        for p in range(points.shape[0]):
+            distance = jnp.minimum(
+                distance, jnp.sqrt((cols - points[p, 0]) ** 2 + (rows - points[p, 1]) ** 2)
+            )
+        layers.append((distance, radius * px, color))
+    frame = jnp.full((size, size, 3), 255.0, jnp.float32)
+    for distance, radius, color in layers:
+        alpha = jnp.clip(radius + 0.5 - distance, 0.0, 1.0)[..., None]
+        frame = frame + alpha * (jnp.asarray(color, jnp.float32) - frame)
+    return jnp.round(frame).astype(jnp.uint8)
+
+
+# ----------------------------------------------------------------- the adapter
+
+
+@struct.dataclass
+class BraxEnvState(EnvState):
+    """``brax_state``: Brax's ``State`` pytree; ``time`` int32 [] steps in this episode."""
+
+    brax_state: BraxState
+    time: jax.Array
+
+
+@struct.dataclass
+class BraxParams(EnvParams):
+    """Only the time limit: a Brax env's own parameters live in its ``sys`` (static here)."""
+
+    max_steps_in_episode: int = 1000
+
+
+class BraxDiscrete(Environment[BraxEnvState, BraxParams]):
+    """A raw Brax env with discrete actions; see the module docstring for every choice.
+
+    ``brax_env_or_name``: a name for ``brax.envs.get_environment`` or a raw ``brax.envs.Env``.
+    ``backend``: Brax's physics pipeline for a name (default ``DEFAULT_BACKEND``); leave it out
+    with an env instance. ``bins``, ``mode``: the discretization. ``max_steps_in_episode``: the
+    default time limit (Brax's ``create`` default, 1000). ``render_size``, ``render_plane``
+    (``"xy"``, ``"xz"`` or ``"yz"``), ``view_radius`` (metres, or ``None`` to follow the
+    bodies): ``render``'s frame.
+    """
+
+    def __init__(
+        self,
+        brax_env_or_name: BraxEnv | str,
+        *,
+        backend: str | None = None,
+        bins: Sequence[float] = (-1.0, 0.0, 1.0),
+        mode: str = "product",
+        max_steps_in_episode: int = 1000,
+        render_size: int = 128,
+        render_plane: str = "xy",
+        view_radius: float | None = None,
+    ):
+        if mode not in MODES:
+            raise ValueError(f"mode={mode!r} is not a mode; valid: {', '.join(MODES)}")
+        self.bins = _check_bins(bins)
+        self.mode = mode
+        if (
+            isinstance(max_steps_in_episode, bool)
+            or not isinstance(max_steps_in_episode, (int, np.integer))
+            or max_steps_in_episode < 1
+        ):
+            raise ValueError(
+                f"max_steps_in_episode must be an int >= 1, got {max_steps_in_episode!r}"
+            )
+        self.max_steps_in_episode = int(max_steps_in_episode)
+        if isinstance(render_size, bool) or not isinstance(render_size, int) or render_size < 16:
+            raise ValueError(f"render_size must be an int >= 16, got {render_size!r}")
+        planes = {"xy": (0, 1), "xz": (0, 2), "yz": (1, 2)}
+        if render_plane not in planes:
+            raise ValueError(f"render_plane={render_plane!r} is not one of {', '.join(planes)}")
+        if view_radius is not None and not (
+            isinstance(view_radius, (int, float)) and view_radius > 0
+        ):
+            raise ValueError(f"view_radius must be > 0 or None, got {view_radius!r}")
+        self.render_size = render_size
+        self.render_axes = planes[render_plane]
+        self.view_radius = None if view_radius is None else float(view_radius)
+
+        # The options are checked first: loading a Brax system takes a while.
+        self.brax_env = _raw_brax_env(brax_env_or_name, backend)
+        self.backend = self.brax_env.backend
+        self.brax_name = (
+            brax_env_or_name
+            if isinstance(brax_env_or_name, str)
+            else type(self.brax_env.unwrapped).__name__
+        )
+
+        self.action_size = int(self.brax_env.action_size)
+        self.action_table = make_action_table(self.action_size, self.bins, mode)
+        # Shapes from a trace of reset, not Brax's observation_size (an eager reset).
+        with _quiet_brax_trace():
+            reset_shape = jax.eval_shape(self.brax_env.reset, jax.random.key(0))
+        if not isinstance(reset_shape.obs, jax.ShapeDtypeStruct) or len(reset_shape.obs.shape) != 1:
+            raise ValueError(
+                f"{self.brax_name}: jaxdqn takes a vector observation, Brax's is "
+                f"{jax.tree.map(lambda x: x.shape, reset_shape.obs)}"
+            )
+        self.observation_size = int(reset_shape.obs.shape[0])
+        sys = getattr(self.brax_env.unwrapped, "sys", None)
+        parents = () if sys is None else tuple(int(p) for p in sys.link_parents)
+        self._links = tuple((child, parent) for child, parent in enumerate(parents) if parent >= 0)
+
+    # ----------------------------------------------------------------- protocol
+
+    @property
+    def name(self) -> str:
+        return self.id or f"BraxDiscrete({self.brax_name})"
+
+    @property
+    def default_params(self) -> BraxParams:
+        return BraxParams(max_steps_in_episode=self.max_steps_in_episode)
+
+    @property
+    def num_actions(self) -> int:
+        return int(self.action_table.shape[0])
+
+    def observation_space(self, params: BraxParams | None = None) -> Box:
+        return Box(-OBSERVATION_BOUND, OBSERVATION_BOUND, (self.observation_size,), jnp.float32)
+
+    def continuous_action(self, action: jax.Array) -> jax.Array:
+        """Discrete action(s) ``[...]`` -> Brax controls float32 ``[..., action_size]``."""
+        return jnp.asarray(self.action_table)[jnp.asarray(action, jnp.int32)]
+
+    def reset_env(self, key: jax.Array, params: BraxParams) -> tuple[jax.Array, BraxEnvState]:
+        with _quiet_brax_trace():
+            brax_state = self.brax_env.reset(key)
+        state = BraxEnvState(brax_state=brax_state, time=jnp.int32(0))
+        return jnp.asarray(brax_state.obs, jnp.float32), state
+
+    def step_env(
+        self, key: jax.Array, state: BraxEnvState, action: jax.Array, params: BraxParams
+    ) -> tuple[jax.Array, BraxEnvState, jax.Array, jax.Array, dict[str, Any]]:
+        brax_state = self.brax_step(state.brax_state, self.continuous_action(action))
+        terminated = brax_state.done != 0
+        state = state.replace(brax_state=brax_state, time=state.time + 1)
+        obs = jnp.asarray(brax_state.obs, jnp.float32)
+        reward = jnp.asarray(brax_state.reward, jnp.float32)
+        return obs, state, reward, terminated, dict(brax_state.metrics)
+
+    def brax_step(self, brax_state: BraxState, control: jax.Array) -> BraxState:
+        """Brax's own step with ``control`` [action_size], its leaves kept at their dtypes."""
+        # Brax's envs update ``state.metrics`` in place: give them a dict of their own.
+        with _quiet_brax_trace():
+            stepped = self.brax_env.step(
+                brax_state.replace(metrics=dict(brax_state.metrics)), control
+            )
+        return jax.tree.map(lambda new, old: jnp.asarray(new, old.dtype), stepped, brax_state)
+
+    # ----------------------------------------------------------------- rendering
+
+    def drawing(
+        self, state: BraxEnvState
+    ) -> tuple[jax.Array, list[tuple[jax.Array, float, tuple[int, int, int]]]]:
+        """What ``render`` draws, in world coordinates of the render plane: segments
+        [S, 2, 2] and dots (points [P, 2], radius in pixels at 128 px, colour)."""
+        pipeline_state = state.brax_state.pipeline_state
+        if pipeline_state is None or not hasattr(pipeline_state, "x"):
+            raise NotImplementedError(f"{self.name}: render needs a pipeline state with x.pos")
+        bodies = pipeline_state.x.pos[:, self.render_axes]
+        segments = (
+            jnp.stack([bodies[jnp.asarray(link)] for link in self._links])
+            if self._links
+            else jnp.zeros((0, 2, 2))
+        )
+        return segments, [(bodies, 4.0, (60, 60, 60))]
+
+    def render(self, state: BraxEnvState, params: BraxParams | None = None) -> jax.Array:
+        """A top-down frame of the bodies: uint8 [render_size, render_size, 3]."""
+        segments, dots = self.drawing(state)
+        if self.view_radius is None:
+            points = jnp.concatenate([p for p, _, _ in dots] + [segments.reshape(-1, 2)])
+            center = jnp.mean(points, axis=0)
+            radius = 1.2 * jnp.max(jnp.abs(points - center)) + 1e-3
+        else:
+            center, radius = jnp.zeros(2), jnp.float32(self.view_radius)
+        size = self.render_size
+
+        def to_pixels(xy: jax.Array) -> jax.Array:
+            scaled = (xy - center) / radius * (size / 2.0)
+            return jnp.stack([scaled[..., 0] + size / 2 - 0.5, size / 2 - 0.5 - scaled[..., 1]], -1)
+
+        return _draw(size, to_pixels(segments), [(to_pixels(p), r, c) for p, r, c in dots])
+
+
+# ----------------------------------------------------------------- reacher
+
+#: Brax reacher: base to elbow (body1's offset), elbow to fingertip (the fingertip's offset).
+REACHER_LINKS = (0.1, 0.11)
+REACHER_REACH = sum(REACHER_LINKS)
+#: Brax reacher's elbow joint range (rad).
+REACHER_ELBOW_LIMIT = 3.0
+
+
+def reacher_fingertip(pipeline_state: Any) -> jax.Array:
+    """The fingertip of Brax's reacher in metres: float32 [3] (as Brax's reacher computes it)."""
+    offset = jnp.array([REACHER_LINKS[1], 0.0, 0.0], jnp.float32)
+    return pipeline_state.x.pos[1] + brax_math.rotate(offset, pipeline_state.x.rot[1])
+
+
+class BraxReacher(BraxDiscrete):
+    """``BraxReacher-v0``: Brax's ``reacher`` discretized (see the module docstring)."""
+
+    id = "BraxReacher-v0"
+
+    def __init__(
+        self,
+        *,
+        backend: str | None = None,
+        bins: Sequence[float] = (-1.0, 0.0, 1.0),
+        mode: str = "product",
+        max_steps_in_episode: int = 50,
+        render_size: int = 128,
+    ):
+        super().__init__(
+            "reacher",
+            backend=backend,
+            bins=bins,
+            mode=mode,
+            max_steps_in_episode=max_steps_in_episode,
+            render_size=render_size,
+            view_radius=0.33,
+        )
+
+    def drawing(self, state):
+        pipeline_state = state.brax_state.pipeline_state
+        base, elbow, target = pipeline_state.x.pos[:, :2]
+        tip = reacher_fingertip(pipeline_state)[:2]
+        segments = jnp.stack([jnp.stack([base, elbow]), jnp.stack([elbow, tip])])
+        return segments, [
+            (target[None], 3.0, (220, 40, 40)),
+            (jnp.stack([base, elbow]), 4.0, (60, 60, 60)),
+            (tip[None], 3.5, (255, 150, 0)),
+        ]
+
+
+@struct.dataclass
+class BraxReachState(BraxEnvState):
+    """``target``, ``end_point`` float32 [2] in units of the reach; plus Brax's state and time."""
+
+    brax_state: BraxState
+    target: jax.Array
+    end_point: jax.Array
+    time: jax.Array
+
+
+@struct.dataclass
+class BraxReachParams(EnvParams):
+    """Reach-v0's sweepable parameters that apply to the simulated arm (``ReachParams``).
+
+    ``reward_fn`` may be a name, or a list or tuple of names or indices for a sweep.
+    """
+
+    reward_fn: int = 0  # index into REWARD_FUNCTIONS
+    success_radius: float = 0.1  # in units of the reach
+    terminate_on_success: bool = False
+    random_initial_joints: bool = True
+    max_steps_in_episode: int = 50
+
+    def __post_init__(self) -> None:
+        # As ReachParams: only Python strings and containers, never traced leaves.
+        reward_fn = self.reward_fn
+        if isinstance(reward_fn, str):
+            object.__setattr__(self, "reward_fn", reward_fn_index(reward_fn))
+        elif isinstance(reward_fn, (list, tuple)):
+            indices = [reward_fn_index(r) if isinstance(r, str) else r for r in reward_fn]
+            object.__setattr__(self, "reward_fn", np.asarray(indices))
+
+
+#: Joint velocities enter the observation multiplied by this (s/rad).
+VELOCITY_SCALE = 0.1
+
+
+class BraxReach(BraxReacher):
+    """``BraxReach-v0``: Reach-v0's task on Brax's simulated reacher arm (module docstring)."""
+
+    id = "BraxReach-v0"
+
+    def __init__(
+        self,
+        *,
+        backend: str | None = None,
+        bins: Sequence[float] = (-1.0, -0.25, 0.0, 0.25, 1.0),
+        mode: str = "one_at_a_time",
+        max_steps_in_episode: int = 50,
+        render_size: int = 128,
+    ):
+        super().__init__(
+            backend=backend,
+            bins=bins,
+            mode=mode,
+            max_steps_in_episode=max_steps_in_episode,
+            render_size=render_size,
+        )
+        self.observation_size = 10
+
+    @property
+    def default_params(self) -> BraxReachParams:
+        return BraxReachParams(max_steps_in_episode=self.max_steps_in_episode)
+
+    def observation_space(self, params: BraxReachParams | None = None) -> Box:
+        bound = np.array([1.0] * 8 + [OBSERVATION_BOUND] * 2, np.float32)
+        return Box(-bound, bound, (self.observation_size,), jnp.float32)
+
+    def check_params(self, params: BraxReachParams) -> None:
+        super().check_params(params)
+        reward_fn = np.asarray(params.reward_fn)
+        if not (
+            np.issubdtype(reward_fn.dtype, np.integer)
+            and np.all((reward_fn >= 0) & (reward_fn < len(REWARD_FUNCTIONS)))
+        ):
+            raise ValueError(
+                f"{self.name}: reward_fn={params.reward_fn!r} is out of range (expected an int "
+                f"in [0, {len(REWARD_FUNCTIONS)}) or one of {REWARD_FUNCTIONS})"
+            )
+        if not np.all(np.asarray(params.success_radius) > 0):
+            raise ValueError(
+                f"{self.name}: success_radius={params.success_radius!r} is out of range "
+                "(expected > 0)"
+            )
+
+    def _random_joints(self, key: jax.Array) -> jax.Array:
+        """``θ0`` uniform in [-π, π), ``θ1`` in [-3, 3] (the elbow's range): float32 [2]."""
+        u = jax.random.uniform(key, (2,), jnp.float32, -1.0, 1.0)
+        return u * jnp.array([math.pi, REACHER_ELBOW_LIMIT], jnp.float32)
+
+    def end_point(self, brax_state: BraxState) -> jax.Array:
+        """The fingertip in units of the reach: float32 [2]."""
+        return reacher_fingertip(brax_state.pipeline_state)[:2] / REACHER_REACH
+
+    def reset_env(
+        self, key: jax.Array, params: BraxReachParams
+    ) -> tuple[jax.Array, BraxReachState]:
+        key_target, key_joints = jax.random.split(key)
+        target_joints = self._random_joints(key_target)
+        absolute = jnp.cumsum(target_joints)
+        lengths = jnp.asarray(REACHER_LINKS, jnp.float32)
+        target_m = jnp.stack(
+            [jnp.sum(lengths * jnp.cos(absolute)), jnp.sum(lengths * jnp.sin(absolute))]
+        )
+        joints = jnp.where(
+            params.random_initial_joints, self._random_joints(key_joints), jnp.zeros(2)
+        )
+        # Brax's reacher q: the two arm joints, then the target's two slide joints.
+        q = jnp.concatenate([joints, target_m])
+        with _quiet_brax_trace():
+            pipeline_state = self.brax_env.pipeline_init(q, jnp.zeros_like(q))
+        zero = jnp.zeros((), jnp.float32)
+        brax_state = BraxState(
+            pipeline_state=pipeline_state,
+            obs=self.brax_env._get_obs(pipeline_state),  # Brax's obs, kept for Brax's step
+            reward=zero,
+            done=zero,
+            metrics={"reward_dist": zero, "reward_ctrl": zero},
+        )
+        state = BraxReachState(
+            brax_state=brax_state,
+            target=target_m / REACHER_REACH,
+            end_point=self.end_point(brax_state),
+            time=jnp.int32(0),
+        )
+        return self.get_obs(state), state
+
+    def step_env(
+        self, key: jax.Array, state: BraxReachState, action: jax.Array, params: BraxReachParams
+    ) -> tuple[jax.Array, BraxReachState, jax.Array, jax.Array, dict[str, Any]]:
+        brax_state = self.brax_step(state.brax_state, self.continuous_action(action))
+        end_point = self.end_point(brax_state)
+        distance_before = jnp.sqrt(jnp.sum((state.end_point - state.target) ** 2))
+        distance = jnp.sqrt(jnp.sum((end_point - state.target) ** 2))
+        success = distance <= params.success_radius
+        rewards = jnp.stack([-distance, distance_before - distance, success.astype(jnp.float32)])
+        reward = rewards[jnp.asarray(params.reward_fn, jnp.int32)]
+        terminated = jnp.logical_and(params.terminate_on_success, success)
+        state = state.replace(brax_state=brax_state, end_point=end_point, time=state.time + 1)
+        info = {"distance": distance, "success": success}
+        return self.get_obs(state), state, reward, terminated, info
+
+    def get_obs(self, state: BraxReachState) -> jax.Array:
+        """``[cos θ (2), sin θ (2), target (2), end (2)]`` clipped to [-1, 1], ``qd / 10`` (2)."""
+        pipeline_state = state.brax_state.pipeline_state
+        theta = pipeline_state.q[:2]
+        bounded = jnp.concatenate([jnp.cos(theta), jnp.sin(theta), state.target, state.end_point])
+        velocity = pipeline_state.qd[:2] * VELOCITY_SCALE
+        return jnp.concatenate([jnp.clip(bounded, -1.0, 1.0), velocity]).astype(jnp.float32)
