@@ -1,0 +1,324 @@
+"""Reach: vector vs image states, and the 2×2 ablation of experience replay and target network.
+
+The lecture's Exercise 2 (``SEED_SYSTEMS.md`` §2) trains DQN on the reaching arm with vector
+states (``Reach-v0``) and image states (``ReachImage-v0``), each with experience replay (ER)
+and the target network (TN) switched on and off, and asks: are ER and TN more important for
+images? Its answer: with images the network is larger and learning less stable, so the
+stabilizing effects of ER and TN are larger. Here each of the 8 cells is one
+``jaxdqn.train`` over the same seeds; "ER off" trains on the latest batch of transitions
+only, "TN off" computes targets with the online network (``DQNConfig.replay`` and
+``target_network``).
+
+Final score of a seed: the greedy return (reward: negative distance per step, 30 steps) over
+10 evaluation episodes of its final network (``jaxdqn.evaluate``'s measure, computed with one
+compilation per state kind rather than one per cell; the episodes are other draws).
+
+Writes: ``per_seed.csv``; ``vec_reward_comparison.png`` and ``image_reward_comparison.png``
+(learning curves of the 4 cells, 95% intervals); ``{vec,image}_trajectories_ER_{b}_TN_{b}.gif``
+(a greedy episode of seed 0 of each cell); ``final_returns.png``; ``summary.md``.
+"""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pandas as pd
+
+import jaxdqn
+from jaxdqn import plots, stats
+from jaxdqn.config import DQNConfig
+from jaxdqn.experiments.outputs import Outputs
+from jaxdqn.experiments.rollout import (
+    config_changes,
+    format_ci,
+    greedy_policy,
+    make_evaluator,
+    make_renderer,
+    make_rollout,
+    mean_difference_ci,
+    plot_seed_curves,
+    random_policy,
+    rollout_returns,
+    seed_params,
+)
+
+DEFAULT_SEEDS = 8
+EVAL_EPISODES = 10
+KINDS = ("vec", "image")
+ENV_IDS = {"vec": "Reach-v0", "image": "ReachImage-v0"}
+CELLS = tuple(itertools.product((True, False), (True, False)))  # (ER, TN)
+
+_BASE = DQNConfig(
+    total_timesteps=60_000,
+    learning_rate=5e-4,
+    buffer_size=20_000,
+    learning_starts=1_000,
+    batch_size=32,
+    gamma=0.9,
+    train_freq=4,
+    target_update_interval=500,
+    exploration_fraction=0.3,
+    exploration_final_eps=0.05,
+    net_arch=(64, 64),
+    cnn_channels=(16, 32),
+)
+#: Per scale: the config and the image side of ``ReachImage-v0``. ``full`` uses the default
+#: 32×32 image and a (16, 32)-channel CNN; ``quick`` a 16×16 image and an (8, 16) CNN, since a
+#: vmapped convolution on a CPU costs most of the run (the comparison keeps its shape: the
+#: image network still has to learn the geometry from pixels that the vector state gives).
+SCALES: dict[str, tuple[DQNConfig, int]] = {
+    "full": (_BASE, 32),
+    "quick": (_BASE.replace(total_timesteps=10_000, cnn_channels=(8, 16)), 16),
+    "tiny": (
+        _BASE.replace(
+            total_timesteps=300,
+            buffer_size=300,
+            learning_starts=64,
+            target_update_interval=64,
+            cnn_channels=(4,),
+            seed_group_size=2,
+        ),
+        8,
+    ),
+}
+
+
+def cell_name(kind: str, er: bool, tn: bool) -> str:
+    return f"{kind}_ER_{er}_TN_{tn}"
+
+
+def cell_label(er: bool, tn: bool) -> str:
+    return f"ER {'on' if er else 'off'}, TN {'on' if tn else 'off'}"
+
+
+def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
+    base, image_size = SCALES[scale]
+    envs = {
+        "vec": jaxdqn.make("Reach-v0"),
+        "image": jaxdqn.make("ReachImage-v0", image_size=image_size),
+    }
+    results = {}
+    for kind in KINDS:
+        for er, tn in CELLS:
+            config = base.replace(replay=er, target_network=tn)
+            results[kind, er, tn] = out.train_run(
+                cell_name(kind, er, tn),
+                lambda c=config, e=envs[kind]: jaxdqn.train(c, e, seeds, progress=progress),
+            )
+
+    # One evaluator per state kind: the 4 cells of a kind share one compilation.
+    evaluators = {
+        kind: make_evaluator(
+            *envs[kind], greedy_policy(results[kind, True, True], envs[kind]), EVAL_EPISODES
+        )
+        for kind in KINDS
+    }
+    scores = {key: evaluators[key[0]](result).mean(axis=1) for key, result in results.items()}
+    summaries = {key: stats.summarize(values) for key, values in scores.items()}
+    vec_env, vec_params = envs["vec"]
+    random_score = rollout_returns(
+        vec_env, vec_params, random_policy(vec_env.num_actions), 100
+    ).mean()
+    out.write_csv(
+        "per_seed.csv",
+        pd.concat(
+            [
+                pd.DataFrame(
+                    {
+                        "state": kind,
+                        "experience_replay": er,
+                        "target_network": tn,
+                        "seed": result.seeds,
+                        "greedy_eval_return": scores[kind, er, tn],
+                        "train_return_last50": [
+                            np.nanmean(result.episode_returns[s, max(0, c - 50) : c])
+                            for s, c in enumerate(result.episode_counts)
+                        ],
+                        "diverged": result.diverged,
+                    }
+                )
+                for (kind, er, tn), result in results.items()
+            ],
+            ignore_index=True,
+        ),
+    )
+
+    # The lecture's figures: reward comparison per state kind, trajectory animation per cell.
+    low = min(np.nanmin(plots.returns_on_grid(r, 40)[1]) for r in results.values())
+    for kind in KINDS:
+        fig, axes = plots.figure()
+        curves = {}
+        for er, tn in CELLS:
+            steps, grid = plots.returns_on_grid(results[kind, er, tn], num_points=40)
+            curves[cell_label(er, tn)] = grid
+        plot_seed_curves(axes[0, 0], steps, curves, xlabel="environment steps", ylabel="return")
+        if np.isfinite(low):
+            axes[0, 0].set_ylim(bottom=low - 0.5)
+        axes[0, 0].set_title(f"{ENV_IDS[kind]}: training return, mean over seeds, 95% interval")
+        out.save_figure(fig, f"{kind}_reward_comparison.png")
+
+        env, env_params = envs[kind]
+        rollout = make_rollout(
+            env, env_params, greedy_policy(results[kind, True, True], envs[kind])
+        )
+        frames = make_renderer(env, env_params)
+        for er, tn in CELLS:
+            episode = rollout(seed_params(results[kind, er, tn], 0), 7)
+            out.save_gif(frames(episode), f"{kind}_trajectories_ER_{er}_TN_{tn}.gif", fps=6)
+
+    fig, axes = plots.figure(8.0, 4.0)
+    ax = axes[0, 0]
+    for offset, kind in zip((-0.15, 0.15), KINDS, strict=True):
+        for x, (er, tn) in enumerate(CELLS):
+            values = scores[kind, er, tn]
+            summary = summaries[kind, er, tn]
+            lo, hi = summary["mean_ci"]
+            ax.scatter(
+                np.full(values.size, x + offset),
+                values,
+                s=8,
+                alpha=0.4,
+                color=f"C{KINDS.index(kind)}",
+            )
+            ax.errorbar(
+                x + offset,
+                summary["mean"],
+                yerr=[
+                    [summary["mean"] - lo if np.isfinite(lo) else 0],
+                    [hi - summary["mean"] if np.isfinite(hi) else 0],
+                ],
+                fmt="o",
+                color=f"C{KINDS.index(kind)}",
+                label=kind if x == 0 else None,
+                capsize=4,
+            )
+    ax.set_xticks(range(len(CELLS)), [cell_label(er, tn) for er, tn in CELLS])
+    ax.set_ylabel(f"greedy return ({EVAL_EPISODES} episodes)")
+    ax.set_title("Final greedy return per cell: seeds and mean with 95% interval")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    out.save_figure(fig, "final_returns.png")
+
+    out.write_text(
+        "summary.md",
+        _summary(scale, seeds, base, image_size, results, scores, summaries, random_score),
+    )
+
+
+def _summary(scale, seeds, base, image_size, results, scores, summaries, random_score) -> str:
+    lines = [
+        f"# Reach: ER × TN ablation, vector vs image states ({scale} scale, {seeds} seeds per cell)",
+        "",
+        f"Config: `{config_changes(base)}`; ReachImage-v0 with {image_size}×{image_size} images. "
+        "Reward: negative distance each step, 30 steps (0 is the best possible; uniformly "
+        f"random actions score {random_score:.2f}, mean of 100 episodes). Score: greedy return over "
+        f"{EVAL_EPISODES} evaluation episodes.",
+        "",
+        "| state | ER | TN | mean [95% CI] | median [95% CI] | IQR | diverged | wall time |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for (kind, er, tn), result in results.items():
+        summary = summaries[kind, er, tn]
+        lines.append(
+            f"| {kind} | {er} | {tn} | {format_ci(summary, digits=2)} | "
+            f"{format_ci(summary, 'median', 2)} | {summary['q25']:.2f} – {summary['q75']:.2f} | "
+            f"{int(np.sum(result.diverged))} | {result.wall_time:.0f} s |"
+        )
+    lines += [
+        "",
+        "Drop from ER+TN: mean of ER+TN minus mean of the other cell, 95% bootstrap "
+        "interval (positive: what was removed helped):",
+        "",
+        "| state | ER+TN − neither | ER+TN − TN only (ER's effect) | ER+TN − ER only (TN's effect) |",
+        "|---|---|---|---|",
+    ]
+    drops = {}
+    for kind in KINDS:
+        full = scores[kind, True, True]
+        cells = {
+            "neither": scores[kind, False, False],
+            "no_er": scores[kind, False, True],
+            "no_tn": scores[kind, True, False],
+        }
+        drops[kind] = {name: mean_difference_ci(full, other) for name, other in cells.items()}
+        lines.append(
+            f"| {kind} | "
+            + " | ".join(
+                f"{d:+.2f} [{lo:+.2f}, {hi:+.2f}]"
+                for d, lo, hi in (drops[kind][n] for n in ("neither", "no_er", "no_tn"))
+            )
+            + " |"
+        )
+    gap = drop_difference_ci(scores)
+    lines += ["", "## Finding", "", _finding(drops, gap, scores)]
+    lines += [
+        "",
+        "Figures: `vec_reward_comparison.png`, `image_reward_comparison.png`, "
+        "`final_returns.png`; animations `{vec,image}_trajectories_ER_*_TN_*.gif` (seed 0 of "
+        "each cell); per-seed numbers `per_seed.csv`.",
+    ]
+    return "\n".join(lines) + "\n"
+
+
+def drop_difference_ci(
+    scores: dict, resamples: int = 2000, seed: int = 0
+) -> tuple[float, float, float]:
+    """(image drop) − (vector drop) from ER+TN to neither, with a 95% bootstrap interval
+    (the seeds of each of the four cells resampled independently)."""
+    rng = np.random.default_rng(seed)
+    signs = {
+        ("image", True, True): 1.0,
+        ("image", False, False): -1.0,
+        ("vec", True, True): -1.0,
+        ("vec", False, False): 1.0,
+    }
+    point = sum(sign * np.mean(scores[key]) for key, sign in signs.items())
+    boots = np.zeros(resamples)
+    for key, sign in signs.items():
+        values = np.asarray(scores[key], np.float64)
+        boots += sign * values[rng.integers(0, values.size, (resamples, values.size))].mean(1)
+    if min(np.size(scores[key]) for key in signs) < 2:
+        return float(point), float("nan"), float("nan")
+    low, high = np.quantile(boots, [0.025, 0.975])
+    return float(point), float(low), float(high)
+
+
+def _interval(d: tuple[float, float, float]) -> str:
+    return f"{d[0]:+.2f} [{d[1]:+.2f}, {d[2]:+.2f}]"
+
+
+def _finding(drops: dict, gap: tuple[float, float, float], scores: dict) -> str:
+    vec, image = drops["vec"]["neither"], drops["image"]["neither"]
+    best_vec = np.mean(scores["vec", True, True])
+    best_image = np.mean(scores["image", True, True])
+    sentences = [
+        "The lecture's question: are ER and TN more important with image states? Going from "
+        f"ER+TN to neither changes the final return by {_interval(vec)} with vector states "
+        f"and by {_interval(image)} with image states (ER+TN itself: vector "
+        f"{best_vec:.2f}, image {best_image:.2f}). The image drop minus the vector drop is "
+        f"{_interval(gap)}."
+    ]
+    if not np.isfinite(gap[1]):
+        sentences.append("Too few seeds for an interval; no conclusion.")
+    elif gap[1] > 0:
+        sentences.append(
+            "The interval excludes 0: removing ER and TN hurts more with images, which "
+            "agrees with the lecture's answer."
+        )
+    elif gap[2] < 0:
+        sentences.append(
+            "The interval excludes 0 on the other side: removing ER and TN hurts less with "
+            "images here, which does not agree with the lecture's answer at this scale."
+        )
+    else:
+        sentences.append(
+            "The interval contains 0: at this scale and number of seeds the data do not show "
+            "that ER and TN matter more for images (nor the opposite)."
+        )
+    for name, label in (("no_er", "ER"), ("no_tn", "TN")):
+        sentences.append(
+            f"Removing {label} alone: vector {_interval(drops['vec'][name])}, "
+            f"image {_interval(drops['image'][name])}."
+        )
+    return " ".join(sentences)

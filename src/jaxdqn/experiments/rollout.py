@@ -1,0 +1,248 @@
+"""Helpers the experiments share: one episode of a policy, its frames, intervals on differences.
+
+A rollout runs one episode with the environment's ``step_env`` (no auto-reset), so the states
+it returns are the episode's own, up to the state it ended in; steps after a termination are
+masked. Everything runs in one jitted ``lax.scan``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxdqn.config import DQNConfig
+from jaxdqn.results import TrainResult
+from jaxdqn.train import make_plan, resolve_env
+
+#: ``policy(params, obs, key) -> action``: a pure function of one observation.
+Policy = Callable[[Any, jax.Array, jax.Array], jax.Array]
+
+
+@dataclasses.dataclass
+class Episode:
+    """One episode. ``states`` has leaves ``[T + 1, ...]`` (the reset state, then the state
+    after every step); ``actions`` and ``rewards`` are ``[T]``; only the first ``length``
+    steps are real (the episode terminated there or reached the time limit)."""
+
+    states: Any
+    actions: np.ndarray
+    rewards: np.ndarray
+    length: int
+
+    @property
+    def episode_return(self) -> float:
+        return float(self.rewards[: self.length].sum())
+
+    def field(self, name: str) -> np.ndarray:
+        """State field ``name`` over the real part of the episode: ``[length + 1, ...]``."""
+        return np.asarray(getattr(self.states, name))[: self.length + 1]
+
+
+def seed_params(result: TrainResult, index: int) -> Any:
+    """The network parameters of seed row ``index``."""
+    return jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[index]), result.params)
+
+
+def greedy_policy(result: TrainResult, env: Any = None) -> Policy:
+    """``argmax_a Q(obs, a)`` of the network of ``result`` (parameters passed at call time)."""
+    _, environment, env_params = resolve_env(result.env_id if env is None else env)
+    apply_fn = make_plan(result.config, environment, env_params).network.apply
+
+    def policy(params: Any, obs: jax.Array, key: jax.Array) -> jax.Array:
+        return apply_fn(params, obs[None])[0].argmax().astype(jnp.int32)
+
+    return policy
+
+
+def random_policy(num_actions: int) -> Policy:
+    """Uniformly random actions (the report's untrained controller); ignores the parameters."""
+
+    def policy(params: Any, obs: jax.Array, key: jax.Array) -> jax.Array:
+        return jax.random.randint(key, (), 0, num_actions, dtype=jnp.int32)
+
+    return policy
+
+
+def make_rollout(env: Any, env_params: Any, policy: Policy) -> Callable[[Any, int], Episode]:
+    """``run(params, key) -> Episode``: one episode of ``policy`` from a reset drawn with
+    ``key``, run to the time limit. Compiled once; every call with other parameters of the
+    same network reuses the compilation."""
+    num_steps = int(np.max(np.asarray(env_params.max_steps_in_episode)))
+
+    @jax.jit
+    def run(params, key):
+        key_reset, key_steps = jax.random.split(key)
+        obs, state = env.reset_env(key_reset, env_params)
+
+        def step(carry, step_key):
+            obs, state, running = carry
+            key_act, key_env = jax.random.split(step_key)
+            action = policy(params, obs, key_act)
+            obs, next_state, reward, terminated, _ = env.step_env(
+                key_env, state, action, env_params
+            )
+            # After the end the state is frozen, so the last frames repeat the final one.
+            next_state = jax.tree.map(
+                lambda new, old: jnp.where(running, new, old), next_state, state
+            )
+            reward = jnp.where(running, reward, 0.0)
+            still = running & ~jnp.asarray(terminated, bool)
+            return (obs, next_state, still), (next_state, action, reward, running)
+
+        init = (obs, state, jnp.bool_(True))
+        _, (states, actions, rewards, alive) = jax.lax.scan(
+            step, init, jax.random.split(key_steps, num_steps)
+        )
+        states = jax.tree.map(
+            lambda first, rest: jnp.concatenate([first[None], rest]), state, states
+        )
+        return states, actions, rewards, alive.sum()
+
+    def episode(params: Any, key: int) -> Episode:
+        states, actions, rewards, length = jax.device_get(run(params, jax.random.key(key)))
+        return Episode(
+            states=states,
+            actions=np.asarray(actions),
+            rewards=np.asarray(rewards, np.float64),
+            length=int(length),
+        )
+
+    return episode
+
+
+def rollout_returns(
+    env: Any, env_params: Any, policy: Policy, episodes: int, seed: int = 0
+) -> np.ndarray:
+    """Undiscounted returns ``[episodes]`` of a parameter-free ``policy`` (vmapped)."""
+    num_steps = int(np.max(np.asarray(env_params.max_steps_in_episode)))
+
+    @jax.jit
+    def run(keys):
+        def one(key):
+            key_reset, key_steps = jax.random.split(key)
+            obs, state = env.reset_env(key_reset, env_params)
+
+            def step(carry, step_key):
+                obs, state, running, total = carry
+                key_act, key_env = jax.random.split(step_key)
+                action = policy(None, obs, key_act)
+                obs, state, reward, terminated, _ = env.step_env(key_env, state, action, env_params)
+                total = total + jnp.where(running, reward, 0.0)
+                return (obs, state, running & ~jnp.asarray(terminated, bool), total), None
+
+            init = (obs, state, jnp.bool_(True), jnp.float32(0.0))
+            (_, _, _, total), _ = jax.lax.scan(step, init, jax.random.split(key_steps, num_steps))
+            return total
+
+        return jax.vmap(one)(keys)
+
+    keys = jax.random.split(jax.random.key(seed), episodes)
+    return np.asarray(run(keys), np.float64)
+
+
+def make_evaluator(
+    env: Any, env_params: Any, policy: Policy, episodes: int
+) -> Callable[[TrainResult], np.ndarray]:
+    """``evaluate(result) -> [S, episodes]``: returns of ``policy`` with every seed's final
+    parameters, episodes run to the time limit.
+
+    ``jaxdqn.evaluate``'s measure (its episodes are drawn from other keys: each seed's
+    evaluation here starts from ``fold_in(key(seed), 2**30 + 1)``), compiled once for every
+    result of the same network, so an experiment that evaluates many cells pays one
+    compilation, not one per cell.
+    """
+    num_steps = int(np.max(np.asarray(env_params.max_steps_in_episode)))
+
+    @jax.jit
+    def run(params, seeds):
+        def one_seed(p, seed):
+            keys = jax.random.split(jax.random.fold_in(jax.random.key(seed), 2**30 + 1), episodes)
+
+            def one_episode(key):
+                key_reset, key_steps = jax.random.split(key)
+                obs, state = env.reset_env(key_reset, env_params)
+
+                def step(carry, step_key):
+                    obs, state, running, total = carry
+                    key_act, key_env = jax.random.split(step_key)
+                    action = policy(p, obs, key_act)
+                    obs, state, reward, terminated, _ = env.step_env(
+                        key_env, state, action, env_params
+                    )
+                    total = total + jnp.where(running, reward, 0.0)
+                    return (obs, state, running & ~jnp.asarray(terminated, bool), total), None
+
+                init = (obs, state, jnp.bool_(True), jnp.float32(0.0))
+                keys = jax.random.split(key_steps, num_steps)
+                (_, _, _, total), _ = jax.lax.scan(step, init, keys)
+                return total
+
+            return jax.vmap(one_episode)(keys)
+
+        return jax.vmap(one_seed)(params, seeds)
+
+    def evaluate(result: TrainResult) -> np.ndarray:
+        params = jax.tree.map(jnp.asarray, result.params)
+        return np.asarray(run(params, jnp.asarray(result.seeds, jnp.int32)), np.float64)
+
+    return evaluate
+
+
+def make_renderer(env: Any, env_params: Any) -> Callable[[Episode, int], np.ndarray]:
+    """``frames(episode, every)``: uint8 ``[F, H, W, 3]`` of every ``every``-th state of the
+    episode and its last (one compilation per number of frames)."""
+    render = jax.jit(jax.vmap(lambda s: env.render(s, env_params)))
+
+    def frames(episode: Episode, every: int = 1) -> np.ndarray:
+        indices = list(range(0, episode.length + 1, max(1, every)))
+        if indices[-1] != episode.length:
+            indices.append(episode.length)
+        states = jax.tree.map(lambda x: jnp.asarray(np.asarray(x)[indices]), episode.states)
+        return np.asarray(render(states), np.uint8)
+
+    return frames
+
+
+def mean_difference_ci(
+    a: np.ndarray, b: np.ndarray, *, resamples: int = 2000, seed: int = 0
+) -> tuple[float, float, float]:
+    """``mean(a) - mean(b)`` and its 95% bootstrap interval, seeds resampled independently."""
+    a = np.asarray(a, np.float64)
+    b = np.asarray(b, np.float64)
+    difference = float(a.mean() - b.mean())
+    if a.size < 2 or b.size < 2:
+        return difference, float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    boots = a[rng.integers(0, a.size, (resamples, a.size))].mean(axis=1) - b[
+        rng.integers(0, b.size, (resamples, b.size))
+    ].mean(axis=1)
+    low, high = np.quantile(boots, [0.025, 0.975])
+    return difference, float(low), float(high)
+
+
+def plot_seed_curves(ax, x: np.ndarray, curves: dict[str, np.ndarray], **labels: str) -> None:
+    """``plots.plot_curves`` without the warnings of points that some seeds lack (nan)."""
+    from jaxdqn import plots
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        plots.plot_curves(ax, x, curves, **labels)
+
+
+def config_changes(config: DQNConfig) -> str:
+    """The fields of ``config`` that differ from ``DQNConfig()``, as ``"name=value, ..."``."""
+    default = DQNConfig().to_dict()
+    changed = {k: v for k, v in config.to_dict().items() if v != default[k]}
+    return ", ".join(f"{k}={v}" for k, v in changed.items()) or "DQNConfig() defaults"
+
+
+def format_ci(summary: dict, key: str = "mean", digits: int = 1) -> str:
+    """``"m [lo, hi]"`` from a ``stats.summarize`` dict."""
+    low, high = summary[f"{key}_ci"]
+    return f"{summary[key]:.{digits}f} [{low:.{digits}f}, {high:.{digits}f}]"

@@ -1,0 +1,235 @@
+"""Tank level control with DQN (``SEED_SYSTEMS.md`` §3, the CHEG305 report), over many seeds.
+
+The report trains one Stable-Baselines3 DQN (default ``MlpPolicy``, 400,000 steps) and shows
+two test episodes scoring 968 and 927 of 1000, a random controller scoring 0, and a test in
+which the set point changes to 55 at t = 500. Here every seed is one such run; the score of a
+seed is its greedy return over 10 evaluation episodes (``jaxdqn.evaluate``).
+
+Writes: ``per_seed.csv``; ``level_random.png``, ``level_trained.png`` and
+``setpoint_change.png`` (level against time with the set point and its ±2 band);
+``learning_curve.png``; ``trained_episode.gif``; ``summary.md``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+import jaxdqn
+from jaxdqn import plots, stats
+from jaxdqn.config import DQNConfig
+from jaxdqn.experiments.outputs import Outputs
+from jaxdqn.experiments.rollout import (
+    Episode,
+    config_changes,
+    format_ci,
+    greedy_policy,
+    make_renderer,
+    make_rollout,
+    plot_seed_curves,
+    random_policy,
+    rollout_returns,
+    seed_params,
+)
+
+DEFAULT_SEEDS = 16
+ENV_ID = "Tank-v0"
+EVAL_EPISODES = 10
+SCORE_THRESHOLD = 900.0  # the report's test scores (968, 927) are both above it
+CHANGE_STEP, CHANGE_VALUE = 500, 55.0
+
+#: ``full`` is the report's run: SB3's DQN defaults for 400,000 steps. ``quick`` keeps every
+#: default but the budget, and scales the target-network period and warm-up with it (10,000
+#: steps of a 60,000-step run would leave six target updates). ``tiny`` only exercises the code.
+CONFIGS: dict[str, DQNConfig] = {
+    "full": DQNConfig(total_timesteps=400_000),
+    "quick": DQNConfig(total_timesteps=60_000, target_update_interval=1_500, learning_starts=1_000),
+    "tiny": DQNConfig(
+        total_timesteps=2_000,
+        buffer_size=2_000,
+        learning_starts=200,
+        target_update_interval=200,
+        seed_group_size=2,
+    ),
+}
+
+
+def plot_level(ax, episode: Episode, title: str) -> None:
+    """The report's figure: height against time, the set point (green) and its ±2 band."""
+    heights = episode.field("height")
+    set_points = episode.field("set_point")
+    time = np.arange(heights.size)
+    ax.plot(time, heights, color="tab:blue", label=f"height (score {episode.episode_return:.0f})")
+    ax.plot(time, set_points, color="limegreen", label="set point")
+    ax.plot(time, set_points + 2.0, color="red", ls="--", lw=0.8, label="±2 band")
+    ax.plot(time, set_points - 2.0, color="red", ls="--", lw=0.8)
+    ax.set_ylim(0, 100)
+    ax.set_xlim(0, np.asarray(episode.states.height).size - 1)  # the full 1000 minutes
+    ax.set_xlabel("time [min]")
+    ax.set_ylabel("height [m]")
+    ax.set_title(title)
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8, loc="upper right")
+
+
+def _save_level(out: Outputs, panels: list[tuple[Episode, str]], name: str) -> None:
+    fig, axes = plots.figure(9.0, 3.6, nrows=len(panels))
+    for ax, (episode, title) in zip(axes[:, 0], panels, strict=True):
+        plot_level(ax, episode, title)
+    fig.tight_layout()
+    out.save_figure(fig, name)
+
+
+def _settle_text(episode: Episode) -> str:
+    """How the controller followed the set-point change in ``episode``."""
+    if episode.length <= CHANGE_STEP:
+        return f"let the level leave the tank at t = {episode.length}, before the change"
+    after = episode.field("height")[CHANGE_STEP + 1 :]
+    in_band = np.abs(after - CHANGE_VALUE) <= 2.0
+    if not in_band.any():
+        return f"never entered the new band in the remaining {after.size} min"
+    return (
+        f"entered the new band {int(np.flatnonzero(in_band)[0]) + 1} min after the change, "
+        f"then spent {in_band.mean():.0%} of the remaining {after.size} min in it"
+    )
+
+
+def _median_seed(scores: np.ndarray) -> int:
+    """Row of the seed whose score is nearest the median (the lowest row on ties)."""
+    return int(np.argmin(np.abs(scores - np.median(scores))))
+
+
+def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
+    config = CONFIGS[scale]
+    env, env_params = jaxdqn.make(ENV_ID)
+    result = out.train_run("dqn", lambda: jaxdqn.train(config, ENV_ID, seeds, progress=progress))
+
+    # Score of every seed: greedy return over EVAL_EPISODES fresh episodes.
+    eval_returns = jaxdqn.evaluate(result, episodes=EVAL_EPISODES)
+    scores = eval_returns.mean(axis=1)
+    summary = stats.summarize(scores)
+    above = float(np.mean(scores > SCORE_THRESHOLD))
+    random_scores = rollout_returns(env, env_params, random_policy(env.num_actions), 100, seed=1)
+
+    counts = result.episode_counts
+    last_train = np.array(
+        [np.nanmean(result.episode_returns[s, max(0, c - 10) : c]) for s, c in enumerate(counts)]
+    )
+    out.write_csv(
+        "per_seed.csv",
+        pd.DataFrame(
+            {
+                "seed": result.seeds,
+                "eval_score": scores,
+                "eval_min": eval_returns.min(axis=1),
+                "eval_max": eval_returns.max(axis=1),
+                "train_return_last10": last_train,
+                "train_episodes": counts,
+                "diverged": result.diverged,
+            }
+        ),
+    )
+
+    # The report's figures, for the best seed and for the seed with the median score.
+    shown = {"best": int(np.argmax(scores)), "median": _median_seed(scores)}
+    key = 1000
+    trained_rollout = make_rollout(env, env_params, greedy_policy(result))
+    random_episode = make_rollout(env, env_params, random_policy(env.num_actions))(None, key)
+    _save_level(out, [(random_episode, "Random controller")], "level_random.png")
+    trained = {
+        which: trained_rollout(seed_params(result, row), key) for which, row in shown.items()
+    }
+    _save_level(
+        out,
+        [(trained[w], f"DQN controller, {w} seed ({int(result.seeds[shown[w]])})") for w in shown],
+        "level_trained.png",
+    )
+    change_env, change_params = jaxdqn.make(
+        ENV_ID, setpoint_change_step=CHANGE_STEP, setpoint_change_value=CHANGE_VALUE
+    )
+    change_rollout = make_rollout(change_env, change_params, greedy_policy(result))
+    change = {
+        which: change_rollout(seed_params(result, row), key + 1) for which, row in shown.items()
+    }
+    _save_level(
+        out,
+        [
+            (
+                change[w],
+                f"{w} seed ({int(result.seeds[shown[w]])}): set point → "
+                f"{CHANGE_VALUE:.0f} at t = {CHANGE_STEP}",
+            )
+            for w in shown
+        ],
+        "setpoint_change.png",
+    )
+    trained_episode = trained["best"]
+    # The best seed's episode, every 20th minute.
+    out.save_gif(
+        make_renderer(env, env_params)(trained_episode, every=20), "trained_episode.gif", fps=10
+    )
+
+    steps, curves = plots.returns_on_grid(result, num_points=50)
+    fig, axes = plots.figure()
+    ax = axes[0, 0]
+    plot_seed_curves(
+        ax, steps, {"DQN, training episodes": curves}, xlabel="environment steps", ylabel="return"
+    )
+    ax.axhline(random_scores.mean(), color="grey", ls=":", label="random controller")
+    ax.axhline(SCORE_THRESHOLD, color="red", ls="--", lw=0.8, label="900")
+    ax.legend(fontsize=8)
+    ax.set_title("Tank-v0: training return, mean over seeds, 95% bootstrap interval")
+    out.save_figure(fig, "learning_curve.png")
+
+    iqr = f"{summary['q25']:.1f} – {summary['q75']:.1f}"
+    n_above = int(np.sum(scores > SCORE_THRESHOLD))
+    if n_above == summary["num_seeds"]:
+        verdict = "every seed reproduces the report's result (a score above 900)"
+    elif n_above == 0:
+        verdict = "no seed reaches the report's score of 900 at this budget"
+    else:
+        verdict = (
+            f"{n_above} of {summary['num_seeds']} seeds reproduce the report's result "
+            "(a score above 900); the others do not"
+        )
+    lines = [
+        f"# Tank level control with DQN ({scale} scale, {result.num_seeds} seeds)",
+        "",
+        f"Config: `{config_changes(config)}` (others SB3 defaults); Tank-v0, 1000-minute episodes, "
+        "reward 1 per minute within ±2 m of the set point.",
+        f"Score of a seed: mean greedy return over {EVAL_EPISODES} evaluation episodes.",
+        "",
+        "| statistic | value |",
+        "|---|---|",
+        f"| seeds | {summary['num_seeds']} |",
+        f"| median score [95% CI] | {format_ci(summary, 'median')} |",
+        f"| IQR (25th – 75th percentile) | {iqr} |",
+        f"| mean score [95% CI] | {format_ci(summary, 'mean')} |",
+        f"| IQM [95% CI] | {format_ci(summary, 'iqm')} |",
+        f"| fraction of seeds above {SCORE_THRESHOLD:.0f} | {above:.2f} ({n_above}/{len(scores)}) |",
+        f"| best / worst seed score | {scores.max():.1f} / {scores.min():.1f} |",
+        f"| random controller, mean of 100 episodes | {random_scores.mean():.1f} |",
+        f"| seeds diverged | {int(np.sum(result.diverged))} |",
+        f"| training wall time | {result.wall_time:.0f} s |",
+        "",
+        "## Finding",
+        "",
+        f"The report's single run scored 968 and 927 in two test episodes; a random controller "
+        f"scored 0. Over {summary['num_seeds']} seeds here the median score is "
+        f"{summary['median']:.1f} (IQR {iqr}) and {verdict}. The random controller averages "
+        f"{random_scores.mean():.1f} over 100 episodes (the report's one episode scored 0).",
+        "",
+        f"Set-point change to {CHANGE_VALUE:.0f} at t = {CHANGE_STEP} (the report's test; "
+        f"initial set point {change['best'].field('set_point')[0]:.0f}, initial level "
+        f"{change['best'].field('height')[0]:.0f}): "
+        + "; ".join(
+            f"the {w} seed ({int(result.seeds[shown[w]])}) scored "
+            f"{change[w].episode_return:.0f} and {_settle_text(change[w])}"
+            for w in shown
+        )
+        + ".",
+        "",
+        "Figures: `level_random.png`, `level_trained.png`, `setpoint_change.png`, "
+        "`learning_curve.png`; animation `trained_episode.gif`; per-seed numbers `per_seed.csv`.",
+    ]
+    out.write_text("summary.md", "\n".join(lines) + "\n")

@@ -1,0 +1,96 @@
+"""The tank, acrobot and reach-er-tn experiments end to end at the "tiny" scale.
+
+Each runs with 2 seeds and checks that every file the experiment promises is there and
+well-formed: PNGs open, GIFs are animated, CSVs load, summary.md has a table and a finding.
+"""
+
+from __future__ import annotations
+
+import pandas as pd
+import pytest
+from PIL import Image
+
+from jaxdqn.experiments import run_experiment
+
+SEEDS = 2
+
+PROMISED: dict[str, dict[str, list[str]]] = {
+    "tank": {
+        "png": [
+            "level_random.png",
+            "level_trained.png",
+            "setpoint_change.png",
+            "learning_curve.png",
+        ],
+        "gif": ["trained_episode.gif"],
+        "csv": ["per_seed.csv"],
+    },
+    "acrobot": {
+        "png": ["score_per_episode.png", "learning_curve.png", "performance_profile.png"],
+        "gif": [],
+        "csv": ["per_seed.csv"],
+    },
+    "reach-er-tn": {
+        "png": ["vec_reward_comparison.png", "image_reward_comparison.png", "final_returns.png"],
+        "gif": [
+            f"{kind}_trajectories_ER_{er}_TN_{tn}.gif"
+            for kind in ("vec", "image")
+            for er in (True, False)
+            for tn in (True, False)
+        ],
+        "csv": ["per_seed.csv"],
+    },
+}
+CSV_ROWS = {"tank": SEEDS, "acrobot": 2 * SEEDS, "reach-er-tn": 8 * SEEDS}
+
+
+@pytest.fixture(scope="module", params=sorted(PROMISED))
+def experiment(request, tmp_path_factory):
+    name = request.param
+    out = tmp_path_factory.mktemp("experiments") / name
+    run_experiment(name, out, seeds=SEEDS, scale="tiny", progress=False)
+    return name, out
+
+
+def test_figures_open(experiment):
+    name, out = experiment
+    for file in PROMISED[name]["png"]:
+        with Image.open(out / file) as image:
+            assert image.format == "PNG", file
+            assert image.size[0] > 100 and image.size[1] > 100, file
+
+
+def test_animations_have_frames(experiment):
+    name, out = experiment
+    for file in PROMISED[name]["gif"]:
+        with Image.open(out / file) as image:
+            assert image.format == "GIF", file
+            assert getattr(image, "n_frames", 1) > 1, file
+
+
+def test_per_seed_csv(experiment):
+    name, out = experiment
+    for file in PROMISED[name]["csv"]:
+        frame = pd.read_csv(out / file)
+        assert len(frame) == CSV_ROWS[name], file
+        assert "seed" in frame.columns
+        assert frame.select_dtypes("number").notna().all().all(), file
+
+
+def test_summary_has_table_and_finding(experiment):
+    name, out = experiment
+    text = (out / "summary.md").read_text()
+    assert text.strip()
+    assert "|---" in text, "summary.md has no table"
+    assert "## Finding" in text
+    finding = text.split("## Finding")[1].split("Figures:")[0]
+    assert len(finding.strip()) > 100, "the finding is not stated in words"
+
+
+def test_finished_sub_runs_are_kept(experiment):
+    name, out = experiment
+    runs = sorted(p.name for p in (out / "runs").iterdir())
+    assert runs, "no cached sub-runs"
+    assert all((out / "runs" / run / "manifest.json").exists() for run in runs)
+    if name == "reach-er-tn":
+        assert len(runs) == 8
