@@ -1,0 +1,99 @@
+"""What every jaxdqn benchmark prints first, and how it writes its ``--json``.
+
+Imported by the scripts beside it (``python benchmarks/<name>.py`` puts this folder on the
+path). Importing it imports jaxdqn, so JAX starts with one CPU device per core.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import resource
+import shlex
+import sys
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import jax
+
+import jaxdqn
+
+PACKAGES = ("jax", "jaxlib", "jaxdqn", "flax", "optax", "numpy")
+
+
+def version(package: str) -> str:
+    try:
+        return metadata.version(package)
+    except metadata.PackageNotFoundError:
+        return "not installed"
+
+
+def machine_info(extra_packages: tuple[str, ...] = ()) -> dict[str, Any]:
+    """CPU count, platform, JAX devices and package versions of this run."""
+    try:
+        load = os.getloadavg()
+    except OSError:
+        load = None
+    return {
+        "cpu_count": os.cpu_count(),
+        "affinity_cpus": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
+        "platform": platform.platform(),
+        "processor": platform.processor() or platform.machine(),
+        "python": sys.version.split()[0],
+        "jax_backend": jax.default_backend(),
+        "jax_devices": [str(d) for d in jax.devices()],
+        "jaxdqn_devices": jaxdqn.device_status()["reason"],
+        # Other processes share the cores: the load average says how much.
+        "load_average_at_start": load,
+        "versions": {p: version(p) for p in (*PACKAGES, *extra_packages)},
+    }
+
+
+def command_line() -> str:
+    return " ".join(shlex.quote(a) for a in [Path(sys.executable).name, *sys.argv])
+
+
+def print_header(title: str, info: dict[str, Any]) -> None:
+    print(f"# {title}")
+    print(f"command: {command_line()}")
+    print(
+        f"machine: {info['cpu_count']} CPUs ({info['affinity_cpus']} usable), "
+        f"{info['platform']}, {info['processor']}, python {info['python']}"
+    )
+    print(f"jax backend {info['jax_backend']}, devices: {', '.join(info['jax_devices'])}")
+    print(f"jaxdqn devices: {info['jaxdqn_devices']}")
+    if info["load_average_at_start"] is not None:
+        load = ", ".join(f"{x:.2f}" for x in info["load_average_at_start"])
+        print(f"load average at start (1, 5, 15 min): {load}")
+    print("versions: " + ", ".join(f"{k} {v}" for k, v in info["versions"].items()))
+    print(flush=True)
+
+
+def load_now() -> str:
+    """The load average now, to read beside the timings (other processes share the cores)."""
+    try:
+        return "load average now: " + ", ".join(f"{x:.2f}" for x in os.getloadavg())
+    except OSError:
+        return "load average: n/a"
+
+
+def cpu_seconds() -> float:
+    """CPU time of this process (all threads): the cost of a call, net of time spent waiting
+    for a core that another process held."""
+    usage = resource.getrusage(resource.RUSAGE_SELF)
+    return usage.ru_utime + usage.ru_stime
+
+
+def peak_rss_mib() -> float:
+    """Peak resident memory of this process so far (Linux reports KiB)."""
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+
+
+def write_json(path: str | None, data: dict[str, Any]) -> None:
+    if not path:
+        return
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(data, indent=2, default=float) + "\n")
+    print(f"wrote {path}")

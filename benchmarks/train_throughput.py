@@ -1,0 +1,524 @@
+"""Environment steps per second of whole jaxdqn training runs, against the number of seeds.
+
+Each row is one ``jaxdqn.train(config, env, seeds=N, progress=False)`` run. Its rate is
+measured between the end of its first chunk and the end of its last (the ``callback`` that
+``train`` calls after every chunk, once the chunk's logs are on the host), so compilation
+and the ``learning_starts`` warm-up (inside the first chunk) are excluded and the host's
+bookkeeping is included. Rates are environment steps summed over all seeds.
+
+Beside every row, the *learner-only ceiling*: the same number of gradient updates per seed
+(same network, batch 32, Adam with gradient clipping, the DQN loss against a target
+network) with no environment and no replay buffer — batches are random arrays made once —
+run with the same seed grouping (``seed_group_size`` vmapped, ``lax.map`` over groups,
+one thread per CPU device) on the same devices. ``ratio`` is the full run's rate over the
+ceiling's (in environment steps: updates × ``train_freq``): how much of the ceiling
+acting, the environment and the buffer leave.
+
+Sections:
+
+1. seeds: Tank-v0 and gymnax's CartPole-v1, ``train_freq=1`` (an update every env step,
+   the throughput comparison) and SB3's default ``train_freq=4``.
+2. seed_group_size: G in 1..64 at 64 seeds on Tank-v0, ``train_freq=1`` (how the default
+   G is chosen).
+3. peers (``--peers``): rejax 0.1.3's DQN on CartPole-v1, in its own virtual environment
+   (``benchmarks/.peers-venv``, from ``benchmarks/requirements-peers.txt``: rejax needs
+   gymnax 0.0.9, whose step has no ``truncated``).
+
+    python benchmarks/train_throughput.py                   # the default run, ~10 minutes
+    python benchmarks/train_throughput.py --quick           # a smoke run, about a minute
+    python benchmarks/train_throughput.py --seeds 64 1024   # choose the seed counts
+    python benchmarks/train_throughput.py --peers           # also rejax (creates a venv)
+    python benchmarks/train_throughput.py --json t.json     # also write the numbers
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import json
+import math
+import os
+import subprocess
+import sys
+import textwrap
+import time
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+import _common
+import jaxdqn
+from jaxdqn import DQNConfig
+from jaxdqn.agents.buffer import Batch
+from jaxdqn.agents.dqn import dqn_loss, make_optimizer
+from jaxdqn.agents.networks import QNetwork
+
+# ``jaxdqn.train`` is the function; the module (``estimate_memory``, ``make_plan``) is this.
+trainer = importlib.import_module("jaxdqn.train")
+
+HERE = Path(__file__).resolve().parent
+PEERS_VENV = HERE / ".peers-venv"
+PEERS_REQUIREMENTS = HERE / "requirements-peers.txt"
+DEFAULT_SEEDS = (1, 8, 64, 256)
+GROUP_SIZES = (1, 2, 4, 8, 16, 32, 64)
+MIN_TIMED_S = 2.0  # seconds of timed work per learner-only measurement
+
+
+def default_steps_per_seed(num_seeds: int) -> int:
+    """Steps per seed: fewer for more seeds, so each row takes seconds, not minutes."""
+    if num_seeds <= 8:
+        return 20_000
+    if num_seeds <= 64:
+        return 4_000
+    if num_seeds <= 256:
+        return 2_000
+    return 1_000
+
+
+def make_env(name: str) -> Any:
+    if name == "CartPole-v1":
+        # Imported here: importing gymnax starts JAX, which must come after jaxdqn's import
+        # (one CPU device per core).
+        import gymnax
+
+        return gymnax.make("CartPole-v1")  # (env, params): gymnax's own, through the protocol
+    return name
+
+
+@dataclass
+class Row:
+    section: str
+    env: str
+    seeds: int
+    group_size: int
+    train_freq: int
+    steps_per_seed: int
+    devices: int  # devices the run used (never more than groups)
+    timed_steps: int  # env steps (all seeds) between the first and the last chunk's end
+    timed_s: float
+    steps_per_s: float
+    cpu_percent: float  # process CPU time / wall time over the timed part (200: both cores)
+    steps_per_cpu_s: float  # env steps per CPU-second: less sensitive to other load
+    first_chunk_s: float  # compilation + the first chunk
+    total_s: float  # the whole train() call
+    est_mib_per_seed: float  # trainer.estimate_memory for one seed (device state)
+    peak_rss_mib: float  # this process's peak so far (monotonic across rows)
+    learner_updates_per_s: float = float("nan")  # all seeds
+    learner_steps_per_s: float = float("nan")  # updates/s × train_freq
+    learner_steps_per_cpu_s: float = float("nan")
+    ratio: float = float("nan")  # steps_per_s / learner_steps_per_s (wall)
+    cpu_ratio: float = float("nan")  # the same per CPU-second
+
+
+def run_training(
+    section: str, env_name: str, seeds: int, train_freq: int, group: int, steps: int
+) -> tuple[Row, DQNConfig, Any]:
+    config = DQNConfig(total_timesteps=steps, train_freq=train_freq, seed_group_size=group)
+    env = make_env(env_name)
+    # The first chunk (excluded from the rate) holds the compile and the learning_starts
+    # warm-up without updates.
+    chunk = max(config.learning_starts, steps // 20)
+    marks: list[tuple[int, float, float]] = []
+    start = time.perf_counter()
+    result = jaxdqn.train(
+        config,
+        env,
+        seeds=seeds,
+        progress=False,
+        chunk_steps=chunk,
+        callback=lambda step: marks.append((step, time.perf_counter(), _common.cpu_seconds())),
+    )
+    total = time.perf_counter() - start
+    (step0, time0, cpu0), (step1, time1, cpu1) = marks[0], marks[-1]
+    timed_steps = (step1 - step0) * seeds
+    _, environment, env_params = trainer.resolve_env(env)
+    plan = trainer.make_plan(config, environment, env_params)
+    num_groups = -(-seeds // group)
+    row = Row(
+        section=section,
+        env=env_name,
+        seeds=seeds,
+        group_size=group,
+        train_freq=train_freq,
+        steps_per_seed=steps,
+        devices=min(len(jax.devices()), num_groups),
+        timed_steps=timed_steps,
+        timed_s=time1 - time0,
+        steps_per_s=timed_steps / (time1 - time0) if time1 > time0 else float("nan"),
+        cpu_percent=100 * (cpu1 - cpu0) / (time1 - time0) if time1 > time0 else float("nan"),
+        steps_per_cpu_s=timed_steps / (cpu1 - cpu0) if cpu1 > cpu0 else float("nan"),
+        first_chunk_s=time0 - start,
+        total_s=total,
+        est_mib_per_seed=trainer.estimate_memory(plan, 1, env_params) / 2**20,
+        peak_rss_mib=_common.peak_rss_mib(),
+    )
+    del result
+    return row, config, plan
+
+
+# -- the learner-only ceiling ---------------------------------------------------------------
+
+
+def learner_ceiling(
+    config: DQNConfig, plan: Any, seeds: int, updates: int, pool: int = 16
+) -> tuple[float, float]:
+    """Gradient updates per second (and per CPU-second) over ``seeds`` seeds, grouped and
+    placed like the trainer.
+
+    Each seed gets ``pool`` random batches once; update ``u`` uses batch ``u % pool``.
+    """
+    group = config.seed_group_size
+    devices = jax.devices()
+    num_groups = -(-seeds // group)
+    devices = devices[: min(len(devices), num_groups)]
+    groups_per_device = -(-num_groups // len(devices))
+    network = QNetwork(
+        num_actions=plan.num_actions,
+        net_arch=config.net_arch,
+        cnn_channels=config.cnn_channels,
+        dueling=config.dueling,
+        image=len(plan.obs_shape) == 3,
+    )
+    optimizer = make_optimizer(config)
+    batch_size = plan.batch_size
+
+    def init_seed(seed):
+        key_net, key_data = jax.random.split(jax.random.key(seed))
+        params = network.init(key_net, jnp.zeros((1, *plan.obs_shape), plan.obs_dtype))
+        keys = jax.random.split(key_data, 4)
+        shape = (pool, batch_size)
+        batches = Batch(
+            obs=jax.random.normal(keys[0], (*shape, *plan.obs_shape)).astype(plan.obs_dtype),
+            action=jax.random.randint(keys[1], shape, 0, plan.num_actions),
+            returns=jax.random.uniform(keys[2], shape),
+            discount=jnp.full(shape, config.gamma),
+            next_obs=jax.random.normal(keys[3], (*shape, *plan.obs_shape)).astype(plan.obs_dtype),
+        )
+        return {
+            "params": params,
+            "target_params": params,
+            "opt_state": optimizer.init(params),
+            "batches": batches,
+        }
+
+    def update(state, u):
+        batch = jax.tree.map(lambda x: x[u % pool], state["batches"])
+        grads, _ = jax.grad(dqn_loss, has_aux=True)(
+            state["params"], state["target_params"], batch, network.apply, config
+        )
+        updates_, opt_state = optimizer.update(grads, state["opt_state"], state["params"])
+        params = jax.tree.map(lambda p, d: p + d, state["params"], updates_)
+        return {**state, "params": params, "opt_state": opt_state}
+
+    chunk = max(1, min(updates, 500))
+    num_chunks = max(1, -(-updates // chunk))
+
+    def run_block(block, u0):
+        def run_group(group_state):
+            def body(carry, _):
+                u, s = carry
+                return (u + 1, jax.vmap(lambda x: update(x, u))(s)), None
+
+            (_, group_state), _ = jax.lax.scan(body, (u0, group_state), None, length=chunk)
+            return group_state
+
+        return jax.lax.map(run_group, block)
+
+    init_block = jax.jit(
+        lambda ids: jax.lax.map(jax.vmap(init_seed), ids.reshape(groups_per_device, group))
+    )
+    run = jax.jit(run_block, donate_argnums=0)
+    per_device = groups_per_device * group
+    blocks = [
+        init_block(jax.device_put(jnp.arange(per_device) + i * per_device, d))
+        for i, d in enumerate(devices)
+    ]
+
+    def drive(i, count):
+        block = blocks[i]
+        for c in range(count):
+            # From the host straight to this device: a scalar made on the default device
+            # would wait behind that device's running chunk.
+            block = run(block, jax.device_put(np.int32(c * chunk), devices[i]))
+        jax.block_until_ready(block)
+        blocks[i] = block
+
+    with ThreadPoolExecutor(len(devices)) as pool_:
+        list(pool_.map(lambda i: drive(i, 1), range(len(devices))))  # compile
+        start = time.perf_counter()
+        list(pool_.map(lambda i: drive(i, 1), range(len(devices))))
+        # At least MIN_TIMED_S of timed work, however few updates the full run had.
+        num_chunks = max(num_chunks, math.ceil(MIN_TIMED_S / (time.perf_counter() - start)))
+        start, cpu_start = time.perf_counter(), _common.cpu_seconds()
+        list(pool_.map(lambda i: drive(i, num_chunks), range(len(devices))))
+        elapsed, cpu = time.perf_counter() - start, _common.cpu_seconds() - cpu_start
+    # Padding seeds compute too (as in the trainer); the rate counts real seeds only.
+    done = seeds * num_chunks * chunk
+    return done / elapsed, done / cpu
+
+
+def add_ceiling(row: Row, config: DQNConfig, plan: Any) -> Row:
+    updates = max(1, row.timed_steps // row.seeds // row.train_freq)
+    per_s, per_cpu_s = learner_ceiling(config, plan, row.seeds, updates)
+    row.learner_updates_per_s = per_s
+    row.learner_steps_per_s = per_s * row.train_freq
+    row.learner_steps_per_cpu_s = per_cpu_s * row.train_freq
+    row.ratio = row.steps_per_s / row.learner_steps_per_s
+    row.cpu_ratio = row.steps_per_cpu_s / row.learner_steps_per_cpu_s
+    return row
+
+
+# -- printing -------------------------------------------------------------------------------
+
+
+def print_rows(rows: list[Row]) -> None:
+    print(
+        f"{'env':<11} {'seeds':>5} {'G':>2} {'dev':>3} {'tf':>2} {'steps/seed':>10} "
+        f"{'env-st/s':>8} {'/seed':>6} {'CPU%':>4} {'st/CPU-s':>8} {'1st ch s':>8} "
+        f"{'total s':>7} {'learn st/s':>10} {'ratio':>5} {'cpu rt':>6} {'MiB/seed':>8} "
+        f"{'RSS MiB':>7}"
+    )
+    for r in rows:
+        print(
+            f"{r.env:<11} {r.seeds:>5} {r.group_size:>2} {r.devices:>3} {r.train_freq:>2} "
+            f"{r.steps_per_seed:>10,} {r.steps_per_s:>8,.0f} {r.steps_per_s / r.seeds:>6,.0f} "
+            f"{r.cpu_percent:>4.0f} {r.steps_per_cpu_s:>8,.0f} {r.first_chunk_s:>8.1f} "
+            f"{r.total_s:>7.1f} {r.learner_steps_per_s:>10,.0f} {r.ratio:>5.2f} "
+            f"{r.cpu_ratio:>6.2f} {r.est_mib_per_seed:>8.2f} {r.peak_rss_mib:>7.0f}"
+        )
+
+
+def print_legend() -> None:
+    print(
+        "env-st/s: env steps/s over all seeds (wall, compile excluded); /seed: per seed; "
+        "CPU%: process CPU / wall in the timed part (200 = both cores); st/CPU-s: env steps "
+        "per CPU-second; 1st ch s: compile + first chunk; learn st/s: learner-only ceiling "
+        "in env steps/s (updates/s × tf); ratio: env-st/s over it; cpu rt: the same per "
+        "CPU-second; MiB/seed: estimate_memory of one seed; RSS: process peak so far."
+    )
+
+
+# -- peers: rejax, in its own virtual environment ---------------------------------------------
+
+REJAX_SCRIPT = textwrap.dedent(
+    """
+    import json, os, resource, sys, time
+    seeds_list, steps_list = json.loads(sys.argv[1]), json.loads(sys.argv[2])
+    import jax, jax.numpy as jnp
+    jax.config.update("jax_num_cpu_devices", len(os.sched_getaffinity(0)))
+    from importlib import metadata
+    from rejax import DQN
+
+    out = {"versions": {p: metadata.version(p) for p in ("rejax", "gymnax", "jax", "flax")},
+           "devices": [str(d) for d in jax.devices()], "rows": []}
+    for seeds, steps in zip(seeds_list, steps_list):
+        # jaxdqn's train_freq=1 settings: an update every step, batch 32, ReLU [64, 64],
+        # hard target copy every 10k steps, no evaluation inside the run.
+        algo = DQN.create(
+            env="CartPole-v1", num_envs=1, total_timesteps=steps, eval_freq=steps,
+            skip_initial_evaluation=True, batch_size=32, buffer_size=steps,
+            fill_buffer=100, learning_rate=1e-4, target_update_freq=10_000, polyak=0.0,
+            max_grad_norm=10.0, ddqn=False, agent_kwargs={"activation": "relu"},
+        )
+        algo = algo.replace(eval_callback=lambda algo, ts, rng: jnp.zeros(()))
+        devices = jax.devices()[: max(1, min(len(jax.devices()), seeds))]
+        per = -(-seeds // len(devices))
+        train = jax.jit(jax.vmap(algo.train))
+        keys = jax.random.split(jax.random.key(0), per * len(devices))
+        blocks = [jax.device_put(keys[i * per:(i + 1) * per], d) for i, d in enumerate(devices)]
+        from concurrent.futures import ThreadPoolExecutor
+        def go(b):
+            return jax.block_until_ready(train(b))
+        def cpu():
+            usage = resource.getrusage(resource.RUSAGE_SELF)
+            return usage.ru_utime + usage.ru_stime
+        with ThreadPoolExecutor(len(blocks)) as pool:
+            start = time.perf_counter()
+            list(pool.map(go, blocks))  # compiles (for each device), then a whole run
+            first_s = time.perf_counter() - start
+            start, cpu_start = time.perf_counter(), cpu()
+            list(pool.map(go, blocks))  # the timed run: compiled, the whole train call
+            elapsed, cpu_s = time.perf_counter() - start, cpu() - cpu_start
+        out["rows"].append({"seeds": seeds, "steps_per_seed": steps, "devices": len(devices),
+                            "padded_seeds": per * len(devices), "first_call_s": first_s,
+                            "elapsed_s": elapsed, "steps_per_s": seeds * steps / elapsed,
+                            "steps_per_cpu_s": seeds * steps / cpu_s})
+        print(json.dumps(out["rows"][-1]), file=sys.stderr, flush=True)
+    print(json.dumps(out))
+    """
+)
+
+
+def ensure_peers_venv(timeout_s: int) -> Path:
+    python = PEERS_VENV / "bin" / "python"
+    if not python.exists():
+        print(f"creating {PEERS_VENV} from {PEERS_REQUIREMENTS.name} ...", flush=True)
+        subprocess.run([sys.executable, "-m", "venv", str(PEERS_VENV)], check=True)
+        subprocess.run(
+            [str(python), "-m", "pip", "install", "-q", "-r", str(PEERS_REQUIREMENTS)],
+            check=True,
+            timeout=timeout_s,
+        )
+    return python
+
+
+def run_peers(
+    seeds_list: list[int], steps_list: list[int], timeout_s: int
+) -> dict[str, Any] | None:
+    try:
+        python = ensure_peers_venv(timeout_s)
+    except (subprocess.SubprocessError, OSError) as error:
+        print(f"peers skipped: could not build {PEERS_VENV}: {error}")
+        return None
+    env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    proc = subprocess.run(
+        [str(python), "-c", REJAX_SCRIPT, json.dumps(seeds_list), json.dumps(steps_list)],
+        capture_output=True,
+        text=True,
+        env=env,
+        timeout=timeout_s,
+    )
+    if proc.returncode != 0:
+        print(f"peers failed (exit {proc.returncode}):\n{proc.stderr[-3000:]}")
+        return None
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+# -- main -----------------------------------------------------------------------------------
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=list(DEFAULT_SEEDS))
+    parser.add_argument("--envs", nargs="+", default=["Tank-v0", "CartPole-v1"])
+    parser.add_argument("--train-freqs", type=int, nargs="+", default=[1, 4])
+    parser.add_argument(
+        "--steps-per-seed", type=int, help="override the default (20k for <= 8 seeds, fewer above)"
+    )
+    parser.add_argument("--group-sizes", type=int, nargs="*", default=list(GROUP_SIZES))
+    parser.add_argument("--group-seeds", type=int, default=64, help="seeds of the G section")
+    parser.add_argument("--group-steps", type=int, default=2_000, help="steps/seed, G section")
+    parser.add_argument("--no-learner", action="store_true", help="skip the learner ceiling")
+    parser.add_argument("--peers", action="store_true", help="also run rejax (own venv)")
+    parser.add_argument("--peers-seeds", type=int, nargs="+", default=[1, 8, 64])
+    parser.add_argument("--peers-timeout", type=int, default=900, help="seconds")
+    parser.add_argument("--quick", action="store_true", help="smoke run: tiny everything")
+    parser.add_argument("--json", help="write the numbers to this file")
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.seeds, args.envs, args.train_freqs = [1, 8], ["Tank-v0"], [1]
+        args.steps_per_seed, args.group_sizes, args.group_seeds = 2_000, [4, 8], 16
+        args.group_steps, args.peers_seeds = 1_000, [1, 8]
+
+    def steps_for(seeds: int) -> int:
+        return args.steps_per_seed or default_steps_per_seed(seeds)
+
+    info = _common.machine_info(extra_packages=("gymnax",))
+    _common.print_header("Training throughput: jaxdqn.train against the number of seeds", info)
+    print(
+        "DQNConfig SB3 defaults (batch 32, Adam, [64, 64], buffer capped at the run length), "
+        "num_envs=1, train_freq as listed (tf=1: one update per env step); rates exclude the "
+        "first chunk (compile + learning_starts). ratio = full training / learner-only "
+        "ceiling, both in env-steps/s."
+    )
+    print(flush=True)
+
+    rows: list[Row] = []
+    measured: dict[tuple, Row] = {}
+
+    def measure(section: str, env_name: str, seeds: int, tf: int, group: int, steps: int) -> Row:
+        key = (env_name, seeds, tf, group, steps)
+        if key in measured:
+            row = Row(**{**asdict(measured[key]), "section": section})
+        else:
+            row, config, plan = run_training(section, env_name, seeds, tf, group, steps)
+            if not args.no_learner:
+                add_ceiling(row, config, plan)
+            measured[key] = row
+        print_rows([row])
+        sys.stdout.flush()
+        rows.append(row)
+        return row
+
+    print("## 1. env-steps/s against seeds (G = 8)")
+    for env_name in args.envs:
+        for tf in args.train_freqs:
+            for seeds in args.seeds:
+                measure("seeds", env_name, seeds, tf, 8, steps_for(seeds))
+    print("\n### summary")
+    print_rows([r for r in rows if r.section == "seeds"])
+    print_legend()
+
+    if args.group_sizes:
+        print(f"\n## 2. seed_group_size at {args.group_seeds} seeds, Tank-v0, train_freq 1")
+        for group in args.group_sizes:
+            measure("group_size", "Tank-v0", args.group_seeds, 1, group, args.group_steps)
+        group_rows = [r for r in rows if r.section == "group_size"]
+        print("\n### summary")
+        print_rows(group_rows)
+        print_legend()
+        best = max(group_rows, key=lambda r: r.steps_per_s)
+        best_cpu = max(group_rows, key=lambda r: r.steps_per_cpu_s)
+        print(
+            f"fastest: G = {best.group_size} ({best.steps_per_s:,.0f} env-steps/s); per "
+            f"CPU-second: G = {best_cpu.group_size} ({best_cpu.steps_per_cpu_s:,.0f})"
+        )
+
+    peers = None
+    if args.peers:
+        print("\n## 3. peers: rejax DQN on CartPole-v1 (train_freq 1)")
+        steps_list = [steps_for(s) for s in args.peers_seeds]
+        peers = run_peers(args.peers_seeds, steps_list, args.peers_timeout)
+        if peers is not None:
+            print(f"rejax venv: {peers['versions']}, devices {peers['devices']}")
+            print(
+                f"{'seeds':>5} {'rejax st/s':>10} {'jaxdqn st/s':>11} {'jaxdqn/rejax':>12} "
+                f"{'rejax st/CPU-s':>14} {'jaxdqn st/CPU-s':>15} {'per CPU-s':>9}"
+            )
+            for p in peers["rows"]:
+                ours = next(
+                    (
+                        r
+                        for r in rows
+                        if r.env == "CartPole-v1"
+                        and r.seeds == p["seeds"]
+                        and r.train_freq == 1
+                        and r.group_size == 8
+                    ),
+                    None,
+                )
+                if ours is None:
+                    ours = measure("peers", "CartPole-v1", p["seeds"], 1, 8, p["steps_per_seed"])
+                print(
+                    f"{p['seeds']:>5} {p['steps_per_s']:>10,.0f} {ours.steps_per_s:>11,.0f} "
+                    f"{ours.steps_per_s / p['steps_per_s']:>12.2f} {p['steps_per_cpu_s']:>14,.0f} "
+                    f"{ours.steps_per_cpu_s:>15,.0f} "
+                    f"{ours.steps_per_cpu_s / p['steps_per_cpu_s']:>9.2f}"
+                )
+            print(
+                "rejax: one jit of vmap(DQN.train) per device (its seeds split evenly over the "
+                "devices, no padding), timed over the whole second call (compiled); jaxdqn: "
+                "the CartPole-v1 train_freq=1 row above."
+            )
+
+    print(f"\npeak RSS {_common.peak_rss_mib():.0f} MiB; {_common.load_now()}")
+    _common.write_json(
+        args.json,
+        {
+            "benchmark": "train_throughput",
+            "command": _common.command_line(),
+            "machine": info,
+            "rows": [asdict(r) for r in rows],
+            "peers": peers,
+        },
+    )
+    return 0 if all(math.isfinite(r.steps_per_s) for r in rows) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
