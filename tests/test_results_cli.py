@@ -96,6 +96,8 @@ def test_a_finished_run_is_not_overwritten(run_dir, capsys):
         (["train", "--seeds", "-3", "--out", "x"], "--seeds"),
         (["train", "--learning-rate", "-1", "--out", "x"], "learning_rate"),
         (["train", "--loss", "l7", "--out", "x"], "loss"),
+        (["experiment", "no-such-experiment", "--out", "x"], "unknown experiment"),
+        (["experiment", "tank", "--seeds", "-2", "--out", "x"], "seeds"),
     ],
 )
 def test_bad_cli_input_exits_nonzero_naming_it(argv, message, capsys, tmp_path, monkeypatch):
