@@ -24,7 +24,7 @@ Sections:
    (``benchmarks/.peers-venv``, from ``benchmarks/requirements-peers.txt``: rejax needs
    gymnax 0.0.9, whose step has no ``truncated``).
 
-    python benchmarks/train_throughput.py                   # the default run, ~10 minutes
+    python benchmarks/train_throughput.py                   # the default run, ~15 min on 2 shared cores
     python benchmarks/train_throughput.py --quick           # a smoke run, about a minute
     python benchmarks/train_throughput.py --seeds 64 1024   # choose the seed counts
     python benchmarks/train_throughput.py --peers           # also rejax (creates a venv)

@@ -15,11 +15,13 @@ copies:
   the buffer costs ``(1 + 1/T)`` observations per transition instead of two.
 - Termination needs no next observation: its target does not bootstrap.
 
-Why not flashbax: its flat buffer (the natural choice, and as fast in our measurement, see
-``benchmarks/buffer_throughput.py``) pairs consecutive timesteps and has no place for the
-final observation of a truncated episode, so it must either treat truncation as
-termination (wrong targets) or store ``next_obs`` beside ``obs`` (twice the memory, the
-difference that matters for image observations).
+Why not flashbax: its flat buffer pairs consecutive timesteps and has no place for the
+final observation of a truncated episode, so it must either treat truncation as termination
+(wrong targets) or store ``next_obs`` beside ``obs`` (twice the memory for images).
+Measured (``benchmarks/buffer_throughput.py``, 64 seeds, add + sample per iteration):
+flashbax is ~10% faster on vector observations and 0–24% on images; this buffer needs half
+the memory of a truncation-correct flashbax buffer for images. The extra cost is the second
+gather (next row *and* final-observation ring, then a select).
 
 Writes of the ring rows use the trainer's unbatched step counter as the index (a
 ``dynamic_update_slice``, not a scatter); only the final-observation ring has per-copy
