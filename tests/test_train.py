@@ -91,7 +91,7 @@ def batch16():
     return jaxdqn.train(DET, Chain(), seeds=16, progress=False)
 
 
-def _same(a: jaxdqn.TrainResult, i: int, b: jaxdqn.TrainResult, j: int) -> None:
+def assert_same_run(a: jaxdqn.TrainResult, i: int, b: jaxdqn.TrainResult, j: int) -> None:
     np.testing.assert_array_equal(
         a.episode_returns[i, : a.episode_counts[i]], b.episode_returns[j, : b.episode_counts[j]]
     )
@@ -102,9 +102,9 @@ def _same(a: jaxdqn.TrainResult, i: int, b: jaxdqn.TrainResult, j: int) -> None:
 
 def test_seed_alone_equals_seed_in_batch(batch16):
     alone = jaxdqn.train(DET, Chain(), seeds=[5], progress=False)
-    _same(batch16, 5, alone, 0)
+    assert_same_run(batch16, 5, alone, 0)
     again = jaxdqn.train(DET, Chain(), seeds=[5], progress=False)
-    _same(alone, 0, again, 0)
+    assert_same_run(alone, 0, again, 0)
 
 
 def test_different_seeds_differ(batch16):
@@ -125,7 +125,7 @@ def test_different_seeds_differ(batch16):
 def test_chunking_does_not_change_the_result(batch16):
     chunked = jaxdqn.train(DET, Chain(), seeds=16, progress=False, chunk_steps=100)
     for i in (0, 15):
-        _same(batch16, i, chunked, i)
+        assert_same_run(batch16, i, chunked, i)
 
 
 def test_interrupt_then_resume_equals_uninterrupted(batch16, tmp_path):
@@ -153,7 +153,7 @@ def test_interrupt_then_resume_equals_uninterrupted(batch16, tmp_path):
         resume=True,
     )
     for i in (0, 7, 15):
-        _same(batch16, i, resumed, i)
+        assert_same_run(batch16, i, resumed, i)
     with pytest.raises(ValueError, match="another run"):
         jaxdqn.train(
             DET.replace(gamma=0.5),
@@ -178,7 +178,7 @@ def test_diverging_seed_is_flagged_and_others_unchanged():
         assert np.isfinite(leaf).all()  # frozen at the last finite parameters
     alone = jaxdqn.train(config.replace(learning_rate=1e-3), Chain(), seeds=[3, 4], progress=False)
     for i in (0, 1):
-        _same(good, i, alone, i)
+        assert_same_run(good, i, alone, i)
 
 
 def test_memory_estimate_refuses_a_run_that_cannot_fit():

@@ -19,6 +19,7 @@ static: attributes of the environment object, fixed when it is made.
 
 from __future__ import annotations
 
+import abc
 from collections.abc import Sequence
 from typing import Any, Generic, TypeVar
 
@@ -46,17 +47,17 @@ TEnvState = TypeVar("TEnvState", bound=EnvState)
 TEnvParams = TypeVar("TEnvParams", bound=EnvParams)
 
 
-class Space:
+class Space(abc.ABC):
     """A jittable space, compatible with gymnax's ``spaces``."""
 
     shape: tuple[int, ...]
     dtype: Any
 
-    def sample(self, key: jax.Array) -> jax.Array:
-        raise NotImplementedError
+    @abc.abstractmethod
+    def sample(self, key: jax.Array) -> jax.Array: ...
 
-    def contains(self, x: jax.Array) -> jax.Array:
-        raise NotImplementedError
+    @abc.abstractmethod
+    def contains(self, x: jax.Array) -> jax.Array: ...
 
 
 class Discrete(Space):
@@ -106,37 +107,39 @@ class Box(Space):
         return jnp.logical_and(jnp.all(x >= self.low), jnp.all(x <= self.high))
 
 
-class Environment(Generic[TEnvState, TEnvParams]):
+class Environment(abc.ABC, Generic[TEnvState, TEnvParams]):
     """Base class of a pure-JAX environment (gymnax v1.0 protocol).
 
-    Subclasses implement ``reset_env``, ``step_env``, ``default_params``, ``num_actions``,
-    ``observation_space`` and ``render``; ``step`` adds the time limit and the auto-reset.
+    Subclasses implement ``reset_env``, ``step_env``, ``default_params``, ``num_actions`` and
+    ``observation_space`` (abstract) and ``render``; ``step`` adds the time limit and the
+    auto-reset.
     """
 
     #: The registered id (``"Tank-v0"``); set by subclasses.
     id: str = ""
 
     @property
-    def default_params(self) -> TEnvParams:
-        raise NotImplementedError
+    @abc.abstractmethod
+    def default_params(self) -> TEnvParams: ...
 
     @property
     def name(self) -> str:
         return self.id or type(self).__name__
 
     @property
-    def num_actions(self) -> int:
-        raise NotImplementedError
+    @abc.abstractmethod
+    def num_actions(self) -> int: ...
 
     def action_space(self, params: TEnvParams | None = None) -> Discrete:
         return Discrete(self.num_actions)
 
-    def observation_space(self, params: TEnvParams | None = None) -> Box:
-        raise NotImplementedError
+    @abc.abstractmethod
+    def observation_space(self, params: TEnvParams | None = None) -> Box: ...
 
-    def reset_env(self, key: jax.Array, params: TEnvParams) -> tuple[jax.Array, TEnvState]:
-        raise NotImplementedError
+    @abc.abstractmethod
+    def reset_env(self, key: jax.Array, params: TEnvParams) -> tuple[jax.Array, TEnvState]: ...
 
+    @abc.abstractmethod
     def step_env(
         self, key: jax.Array, state: TEnvState, action: jax.Array, params: TEnvParams
     ) -> tuple[jax.Array, TEnvState, jax.Array, jax.Array, dict[str, Any]]:
@@ -144,11 +147,13 @@ class Environment(Generic[TEnvState, TEnvParams]):
 
         ``state.time`` must be incremented here.
         """
-        raise NotImplementedError
 
     def render(self, state: TEnvState, params: TEnvParams | None = None) -> jax.Array:
-        """A frame of ``state`` as a ``uint8 [H, W, 3]`` RGB array (pure JAX, jittable)."""
-        raise NotImplementedError
+        """A frame of ``state`` as a ``uint8 [H, W, 3]`` RGB array (pure JAX, jittable).
+
+        Every registered environment draws one; an environment without frames says so.
+        """
+        raise TypeError(f"{self.name} draws no frames (it does not override render)")
 
     def check_params(self, params: TEnvParams) -> None:
         """Raise ``ValueError`` naming the field and the value when ``params`` is out of range.
