@@ -3,7 +3,8 @@
 Each device count runs in a subprocess with ``--xla_force_host_platform_device_count``
 (set before JAX starts) at the largest count asked for, and shards the same seeds over the
 first N devices. Throughput is measured between the end of the first chunk (which includes
-the compilation) and the end of the run. On this 2-core CPU the target is 2 devices ≥ 1.8×
+the compilation) and the end of the run; each count runs ``--repeats`` times, alternating
+with the others so that load from other processes hits them alike, and the best is kept. On this 2-core CPU the target is 2 devices ≥ 1.8×
 the steps/s of 1; more devices than cores cannot help. On a GPU machine pass ``--real`` to
 use the real devices instead of forced host devices.
 
@@ -46,6 +47,12 @@ def main() -> None:
     parser.add_argument("--env", default="Tank-v0")
     parser.add_argument("--group", type=int, default=8, help="seed_group_size")
     parser.add_argument("--real", action="store_true", help="use the real devices (GPU machine)")
+    parser.add_argument(
+        "--repeats",
+        type=int,
+        default=2,
+        help="runs per device count, alternating between counts; the best is reported",
+    )
     parser.add_argument("--quick", action="store_true", help="a smoke run: 32 seeds, 2000 steps")
     parser.add_argument("--json", default=None)
     args = parser.parse_args()
@@ -58,9 +65,10 @@ def main() -> None:
     env = dict(os.environ)
     env.pop("JAXDQN_CPU_DEVICES", None)
     if not args.real:
-        env["XLA_FLAGS"] = f"--xla_force_host_platform_device_count={max(args.devices)}"
+        flags = env.get("XLA_FLAGS", "")
+        env["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={max(args.devices)}".strip()
     rows = []
-    for n in args.devices:
+    for n in [n for _ in range(args.repeats) for n in args.devices]:
         start = time.perf_counter()
         proc = subprocess.run(
             [
@@ -83,6 +91,11 @@ def main() -> None:
         line = next(x for x in proc.stdout.splitlines() if x.startswith("RESULT"))
         row = json.loads(line[len("RESULT") :]) | {"wall_s": time.perf_counter() - start}
         rows.append(row)
+    runs = rows
+    rows = [
+        max((r for r in runs if r["devices"] == n), key=lambda r: r["env_steps_per_s"])
+        for n in args.devices
+    ]
     base = rows[0]["env_steps_per_s"]
     print(
         f"{'devices':>8} {'env-steps/s':>14} {'ratio to ' + str(rows[0]['devices']):>12} {'wall s':>8}"
@@ -93,7 +106,7 @@ def main() -> None:
         )
     if args.json:
         with open(args.json, "w") as handle:
-            json.dump({"command": " ".join(sys.argv), "rows": rows}, handle, indent=2)
+            json.dump({"command": " ".join(sys.argv), "best": rows, "runs": runs}, handle, indent=2)
 
 
 if __name__ == "__main__":

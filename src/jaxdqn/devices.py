@@ -7,7 +7,8 @@ is imported, which works only before JAX has run anything.
 
 Choose with the environment variable ``JAXDQN_CPU_DEVICES`` (a count, or ``0`` to leave
 JAX's default of one device), or call ``configure_cpu_devices(n)`` yourself right after
-``import jax``. An ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` already in the
+``import jax``. With more than one device it also turns off XLA's multi-threaded Eigen
+(``--xla_cpu_multi_thread_eigen=false``), so that each device keeps to its core. An ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` already in the
 environment is respected.
 """
 
@@ -61,6 +62,14 @@ def configure_cpu_devices(count: int | None = None, *, quiet: bool = False) -> b
                 stacklevel=3,
             )
         return False
+    if count > 1 and "xla_cpu_multi_thread_eigen" not in os.environ.get("XLA_FLAGS", ""):
+        # One device per core: a device's intra-op (Eigen) threads would only compete with
+        # the other devices' cores. Measured (benchmarks/scaling.py, 256 seeds of Tank-v0,
+        # 2 cores): 1 → 2 devices gave 1.36–1.70× with them, 2.16× without, and the 2-device
+        # run was faster in absolute terms. XLA reads XLA_FLAGS when its backend starts.
+        os.environ["XLA_FLAGS"] = (
+            os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false"
+        ).strip()
     _status.update(applied=True, reason=f"{count} CPU devices requested")
     return True
 
