@@ -7,6 +7,7 @@ configure_cpu_devices()
 
 # ruff: noqa: E402
 
+from jaxdqn.agents.tabular import QLearningConfig, TabularResult, greedy_success, train_tabular
 from jaxdqn.config import SWEEPABLE_FIELDS, DQNConfig
 from jaxdqn.envs import ENV_IDS, make
 from jaxdqn.envs.gym_adapter import GymnasiumEnv, JaxVectorEnv, register_gymnasium_envs
@@ -23,13 +24,17 @@ __all__ = [
     "DQNConfig",
     "GymnasiumEnv",
     "JaxVectorEnv",
+    "QLearningConfig",
+    "TabularResult",
     "TrainResult",
     "__version__",
     "configure_cpu_devices",
     "device_status",
     "evaluate",
+    "greedy_success",
     "make",
     "q_values",
     "sweep",
     "train",
+    "train_tabular",
 ]

@@ -236,6 +236,35 @@ class Transition:
     truncated: np.ndarray  # [E] bool
 
 
+def pack_transition(step: Transition) -> np.ndarray:
+    """Every field of ``step`` as columns of one array ``[..., E, 2D + 3]`` (next obs, final
+    obs, reward, terminated, truncated): one host-to-device transfer per group and step
+    instead of five (measured in benchmarks/host_throughput.py's note in host.py's header)."""
+    dtype = np.result_type(step.next_obs.dtype, np.float32)
+    return np.concatenate(
+        [
+            step.next_obs.astype(dtype, copy=False),
+            step.final_obs.astype(dtype, copy=False),
+            step.reward[..., None].astype(dtype),
+            step.terminated[..., None].astype(dtype),
+            step.truncated[..., None].astype(dtype),
+        ],
+        axis=-1,
+    )
+
+
+def unpack_transition(packed: jax.Array, obs_dtype: Any) -> Transition:
+    """The inverse of ``pack_transition`` (inside the jitted step)."""
+    dim = (packed.shape[-1] - 3) // 2
+    return Transition(
+        next_obs=packed[..., :dim].astype(obs_dtype),
+        final_obs=packed[..., dim : 2 * dim].astype(obs_dtype),
+        reward=packed[..., 2 * dim].astype(jnp.float32),
+        terminated=packed[..., 2 * dim + 1] > 0.5,
+        truncated=packed[..., 2 * dim + 2] > 0.5,
+    )
+
+
 jax.tree_util.register_dataclass(
     Transition,
     data_fields=["next_obs", "final_obs", "reward", "terminated", "truncated"],
@@ -345,13 +374,18 @@ def _group_programs(plan: Plan) -> tuple[Callable, Callable, Callable]:
     def act_group(group, t):
         return jax.vmap(lambda s: act(plan, s, t))(group)
 
-    def step_group(group, t, action, transition):
-        def one(s, a, tr):
-            s, loss, q_mean = observe(plan, s, t, a, tr)
+    def step_group(group, t, action, packed):
+        def one(s, a, row):
+            s, loss, q_mean = observe(plan, s, t, a, unpack_transition(row, s.obs.dtype))
             next_action, eps = act(plan, s, t + 1)
-            return s, (next_action, eps, loss, q_mean)
+            # One host read per group and step: [next actions (E), ε, loss, mean Q] as
+            # floats (an action index is exact in float32).
+            stats = jnp.concatenate(
+                [next_action.astype(jnp.float32), jnp.stack([eps, loss, q_mean])]
+            )
+            return s, (next_action, stats)
 
-        return jax.vmap(one)(group, action, transition)
+        return jax.vmap(one)(group, action, packed)
 
     return jax.jit(init_group), jax.jit(act_group), jax.jit(step_group, donate_argnums=0)
 
@@ -389,13 +423,13 @@ class _GroupLearners:
         return [self._init(*args) for args in self.put((seeds, hyper, first_obs))]
 
     def first_actions(self, groups: list[Any]) -> list[Any]:
-        return [self._act(g, jnp.int32(0)) for g in groups]
+        return [self._act(g, np.int32(0)) for g in groups]
 
     def step(
         self, groups: list[Any], t: int, actions: list[Any], transitions: list[Any]
     ) -> tuple[list[Any], list[Any]]:
         outs = [
-            self._step(g, jnp.int32(t), a, tr)
+            self._step(g, np.int32(t), a, tr)
             for g, a, tr in zip(groups, actions, transitions, strict=True)
         ]
         return [o[0] for o in outs], [o[1] for o in outs]
@@ -618,13 +652,12 @@ def train_host(
         )
         outs = learners.first_actions(blocks)
         actions_on_device = [o[0] for o in outs]
-        host = jax.device_get(outs)
+        step_action, step_eps = learners.join(jax.device_get(outs), num_seeds)
         episode_return = np.zeros((num_seeds, num_envs), np.float32)
         episode_length = np.zeros((num_seeds, num_envs), np.int64)
         logs: dict[str, list[np.ndarray]] = {k: [] for k in StepLog.__dataclass_fields__}
         chunk_start = 0
         for t in range(iterations):
-            step_action, step_eps = learners.join([(h[0], h[1]) for h in host], num_seeds)
             next_obs, reward, terminated, truncated, info = venv.step(
                 step_action.reshape(-1) + host_env.action_start
             )
@@ -653,10 +686,12 @@ def train_host(
                 terminated=per_seed(terminated),
                 truncated=per_seed(truncated),
             )
-            blocks, outs = learners.step(blocks, t, actions_on_device, learners.put(transition))
+            blocks, outs = learners.step(
+                blocks, t, actions_on_device, learners.put(pack_transition(transition))
+            )
             actions_on_device = [o[0] for o in outs]
-            host = jax.device_get(outs)
-            loss, q_mean = learners.join([(h[2], h[3]) for h in host], num_seeds)
+            stats = learners.join(jax.device_get([o[1] for o in outs]), num_seeds)
+            loss, q_mean = stats[:, num_envs + 1], stats[:, num_envs + 2]
 
             logs["done"].append(done)
             logs["episode_return"].append(episode_return.copy())
@@ -664,6 +699,8 @@ def train_host(
             logs["loss"].append(loss)
             logs["q_mean"].append(q_mean)
             logs["epsilon"].append(step_eps)
+            step_action = stats[:, :num_envs].astype(np.int32)  # the next step's actions
+            step_eps = stats[:, num_envs]
             episode_return[done] = 0.0
             episode_length[done] = 0
             steps_done = (t + 1) * num_envs
