@@ -11,6 +11,7 @@ import pytest
 from PIL import Image
 
 from jaxdqn.experiments import run_experiment
+from jaxdqn.experiments.acrobot_gym_vs_jax import curve_differences
 from jaxdqn.experiments.seed_consistency import episodes_to_solve
 
 
@@ -38,3 +39,32 @@ def test_tiny_experiment_writes_every_file(tmp_path):
     assert list(frame.seed) == [0, 1] and (frame.episodes > 0).all()
     summary = (out / "summary.md").read_text()
     assert "first episode ≥ 200" in summary and "0/2 seeds" in summary
+
+
+def test_curve_differences_see_a_shift_and_not_noise():
+    rng = np.random.default_rng(0)
+    a = rng.normal(0.0, 1.0, (32, 5))
+    same = curve_differences(a, a[::-1])  # the same seeds' values in another order
+    shifted = curve_differences(a, a[::-1] + 3.0)
+    assert np.allclose(same[:, 0], 0.0) and ((same[:, 1] < 0) & (0 < same[:, 2])).all()
+    assert np.allclose(shifted[:, 0], -3.0) and (shifted[:, 2] < 0).all()
+    a[:, 0] = np.nan  # a bin no seed reached has no interval
+    assert np.isnan(curve_differences(a, a)[0]).all()
+
+
+def test_tiny_acrobot_both_ways_writes_every_file(tmp_path):
+    out = tmp_path / "acrobot"
+    run_experiment("acrobot-gym-vs-jax", out, seeds=2, scale="tiny", progress=False)
+    for name in ("learning_curves.png", "episodes_to_solve.png"):
+        with Image.open(out / name) as image:
+            assert image.format == "PNG" and image.size[0] > 100
+    frame = pd.read_csv(out / "per_seed.csv")
+    assert sorted(frame.env.unique()) == ["gymnasium", "jax"]
+    assert list(frame[frame.env == "jax"].seed) == [0, 1]
+    assert (frame.episodes > 0).all() and frame.final_return.notna().all()
+    # Same dynamics, different random streams: the seeds' runs are not copies of each other.
+    assert not np.array_equal(
+        frame[frame.env == "jax"].final_return, frame[frame.env == "gymnasium"].final_return
+    )
+    summary = (out / "summary.md").read_text()
+    assert "## Finding" in summary and "Gymnasium − JAX" in summary

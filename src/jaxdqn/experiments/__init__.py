@@ -20,6 +20,7 @@ EXPERIMENTS: dict[str, str] = {
     "tank": "jaxdqn.experiments.tank",
     "acrobot": "jaxdqn.experiments.acrobot",
     "seed-consistency": "jaxdqn.experiments.seed_consistency",
+    "acrobot-gym-vs-jax": "jaxdqn.experiments.acrobot_gym_vs_jax",
 }
 SCALES = ("tiny", "quick", "full")
 

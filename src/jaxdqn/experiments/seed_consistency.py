@@ -36,7 +36,7 @@ SOLVED = 200.0
 WINDOW = 100
 
 _BASE = DQNConfig(
-    total_timesteps=1_000_000,
+    total_timesteps=600_000,
     net_arch=(64,),
     optimizer="adam",
     learning_rate=5e-4,
@@ -53,7 +53,11 @@ _BASE = DQNConfig(
     epsilon_decay=0.995,
     exploration_final_eps=0.01,
 )
-#: ``full``: 1M steps, room for the report's ~700 episodes to solve and 2000 in all.
+#: ``full``: 600k steps per seed. The report counts episodes, not steps (solved after 683 and
+#: on average 729); an episode lasts at most 1000 steps, and about 300 on average in the
+#: full-scale run in the README, so 600k steps leave room for ~2000 episodes. 10 seeds take
+#: ~40 min here (2 cores, host-stepped Box2D); a seed that has not solved by the end is
+#: counted as unsolved, never at the budget.
 BUDGETS: dict[str, DQNConfig] = {
     "full": _BASE,
     "quick": _BASE.replace(total_timesteps=30_000),
@@ -61,17 +65,21 @@ BUDGETS: dict[str, DQNConfig] = {
 }
 
 
-def episodes_to_solve(returns: np.ndarray) -> tuple[float, float]:
-    """``(avg100, first200)`` of one seed's episode returns (nan when never reached)."""
+def episodes_to_solve(
+    returns: np.ndarray, solved: float = SOLVED, window: int = WINDOW
+) -> tuple[float, float]:
+    """``(avg100, first200)`` of one seed's episode returns (nan when never reached): the
+    first episode (1-based) ending a ``window`` whose mean reaches ``solved``, and the first
+    episode scoring at least ``solved``."""
     returns = np.asarray(returns, np.float64)
     returns = returns[np.isfinite(returns)]
-    first = np.flatnonzero(returns >= SOLVED)
+    first = np.flatnonzero(returns >= solved)
     first200 = float(first[0] + 1) if first.size else math.nan
-    if returns.size < WINDOW:
+    if returns.size < window:
         return math.nan, first200
-    window_means = np.convolve(returns, np.ones(WINDOW) / WINDOW, mode="valid")
-    reached = np.flatnonzero(window_means >= SOLVED)
-    avg100 = float(reached[0] + WINDOW) if reached.size else math.nan
+    window_means = np.convolve(returns, np.ones(window) / window, mode="valid")
+    reached = np.flatnonzero(window_means >= solved)
+    avg100 = float(reached[0] + window) if reached.size else math.nan
     return avg100, first200
 
 
