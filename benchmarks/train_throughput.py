@@ -116,9 +116,16 @@ class Row:
 
 
 def run_training(
-    section: str, env_name: str, seeds: int, train_freq: int, group: int, steps: int
+    section: str,
+    env_name: str,
+    seeds: int,
+    train_freq: int,
+    group: int,
+    steps: int,
+    setting: dict[str, Any] | None = None,
 ) -> tuple[Row, DQNConfig, Any]:
-    config = DQNConfig(total_timesteps=steps, train_freq=train_freq, seed_group_size=group)
+    fields = {"train_freq": train_freq, **(setting or {})}
+    config = DQNConfig(total_timesteps=steps, seed_group_size=group, **fields)
     env = make_env(env_name)
     # The first chunk (excluded from the rate) holds the compile and the learning_starts
     # warm-up without updates.
@@ -263,11 +270,14 @@ def learner_ceiling(
 
 
 def add_ceiling(row: Row, config: DQNConfig, plan: Any) -> Row:
-    updates = max(1, row.timed_steps // row.seeds // row.train_freq)
+    # Env steps per gradient update (1 for SB3's defaults at train_freq 1; 2 for rejax's
+    # 10 envs and 5 updates per iteration).
+    steps_per_update = config.train_freq * config.num_envs / config.gradient_steps
+    updates = max(1, int(row.timed_steps / row.seeds / steps_per_update))
     per_s, per_cpu_s = learner_ceiling(config, plan, row.seeds, updates)
     row.learner_updates_per_s = per_s
-    row.learner_steps_per_s = per_s * row.train_freq
-    row.learner_steps_per_cpu_s = per_cpu_s * row.train_freq
+    row.learner_steps_per_s = per_s * steps_per_update
+    row.learner_steps_per_cpu_s = per_cpu_s * steps_per_update
     row.ratio = row.steps_per_s / row.learner_steps_per_s
     row.cpu_ratio = row.steps_per_cpu_s / row.learner_steps_per_cpu_s
     return row
@@ -309,6 +319,7 @@ REJAX_SCRIPT = textwrap.dedent(
     """
     import json, os, resource, sys, time
     seeds_list, steps_list = json.loads(sys.argv[1]), json.loads(sys.argv[2])
+    settings = json.loads(sys.argv[3])  # DQN.create keyword arguments (without the budget)
     import jax, jax.numpy as jnp
     jax.config.update("jax_num_cpu_devices", len(os.sched_getaffinity(0)))
     from importlib import metadata
@@ -317,13 +328,10 @@ REJAX_SCRIPT = textwrap.dedent(
     out = {"versions": {p: metadata.version(p) for p in ("rejax", "gymnax", "jax", "flax")},
            "devices": [str(d) for d in jax.devices()], "rows": []}
     for seeds, steps in zip(seeds_list, steps_list):
-        # jaxdqn's train_freq=1 settings: an update every step, batch 32, ReLU [64, 64],
-        # hard target copy every 10k steps, no evaluation inside the run.
+        # No evaluation inside the run.
         algo = DQN.create(
-            env="CartPole-v1", num_envs=1, total_timesteps=steps, eval_freq=steps,
-            skip_initial_evaluation=True, batch_size=32, buffer_size=steps,
-            fill_buffer=100, learning_rate=1e-4, target_update_freq=10_000, polyak=0.0,
-            max_grad_norm=10.0, ddqn=False, agent_kwargs={"activation": "relu"},
+            env="CartPole-v1", total_timesteps=steps, eval_freq=steps,
+            skip_initial_evaluation=True, **settings,
         )
         algo = algo.replace(eval_callback=lambda algo, ts, rng: jnp.zeros(()))
         devices = jax.devices()[: max(1, min(len(jax.devices()), seeds))]
@@ -354,6 +362,71 @@ REJAX_SCRIPT = textwrap.dedent(
 )
 
 
+#: The peer comparisons: the same hyperparameters on both sides, as rejax's ``DQN.create``
+#: keyword arguments and as ``DQNConfig`` fields (the budget is added per row).
+PEER_SETTINGS: dict[str, dict[str, dict[str, Any]]] = {
+    # jaxdqn's train_freq=1 row: an update every step, batch 32, ReLU [64, 64], hard target
+    # copy every 10k steps.
+    "tf1": {
+        "rejax": {
+            "num_envs": 1,
+            "batch_size": 32,
+            "buffer_size": 100_000,
+            "fill_buffer": 100,
+            "learning_rate": 1e-4,
+            "target_update_freq": 10_000,
+            "polyak": 0.0,
+            "max_grad_norm": 10.0,
+            "ddqn": False,
+            "agent_kwargs": {"activation": "relu"},
+        },
+        "jaxdqn": {"train_freq": 1},
+    },
+    # rejax's own CartPole-v1 DQN (its configs/gymnax/cartpole.yaml): 10 envs, 5 updates of
+    # batch 100 per 10 env steps, dueling double DQN, Polyak 0.98 every iteration, ε 1 → 0.05
+    # over half the run. Two changes, the same on both sides: fill_buffer 1,000 instead of
+    # 5,000 (the rows are 8k–20k steps long) and ReLU instead of swish (jaxdqn's MLP is ReLU).
+    "rejax": {
+        "rejax": {
+            "agent": "DuelingQNetwork",
+            "agent_kwargs": {"activation": "relu"},
+            "num_envs": 10,
+            "buffer_size": 50_000,
+            "fill_buffer": 1_000,
+            "batch_size": 100,
+            "max_grad_norm": 10.0,
+            "learning_rate": 1e-3,
+            "num_epochs": 5,
+            "polyak": 0.98,
+            "target_update_freq": 1,
+            "eps_start": 1.0,
+            "eps_end": 0.05,
+            "exploration_fraction": 0.5,
+            "gamma": 0.99,
+            "ddqn": True,
+        },
+        "jaxdqn": {
+            "dueling": True,
+            "num_envs": 10,
+            "buffer_size": 50_000,
+            "learning_starts": 1_000,
+            "batch_size": 100,
+            "max_grad_norm": 10.0,
+            "learning_rate": 1e-3,
+            "train_freq": 1,
+            "gradient_steps": 5,
+            "tau": 0.02,
+            "target_update_interval": 10,
+            "exploration_initial_eps": 1.0,
+            "exploration_final_eps": 0.05,
+            "exploration_fraction": 0.5,
+            "gamma": 0.99,
+            "double_dqn": True,
+        },
+    },
+}
+
+
 def ensure_peers_venv(timeout_s: int) -> Path:
     python = PEERS_VENV / "bin" / "python"
     if not python.exists():
@@ -368,7 +441,7 @@ def ensure_peers_venv(timeout_s: int) -> Path:
 
 
 def run_peers(
-    seeds_list: list[int], steps_list: list[int], timeout_s: int
+    seeds_list: list[int], steps_list: list[int], settings: dict[str, Any], timeout_s: int
 ) -> dict[str, Any] | None:
     try:
         python = ensure_peers_venv(timeout_s)
@@ -377,7 +450,14 @@ def run_peers(
         return None
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
     proc = subprocess.run(
-        [str(python), "-c", REJAX_SCRIPT, json.dumps(seeds_list), json.dumps(steps_list)],
+        [
+            str(python),
+            "-c",
+            REJAX_SCRIPT,
+            json.dumps(seeds_list),
+            json.dumps(steps_list),
+            json.dumps(settings),
+        ],
         capture_output=True,
         text=True,
         env=env,
@@ -406,6 +486,13 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--no-learner", action="store_true", help="skip the learner ceiling")
     parser.add_argument("--peers", action="store_true", help="also run rejax (own venv)")
     parser.add_argument("--peers-seeds", type=int, nargs="+", default=[1, 8, 64])
+    parser.add_argument(
+        "--peers-settings",
+        nargs="+",
+        choices=sorted(PEER_SETTINGS),
+        default=["tf1", "rejax"],
+        help="which hyperparameters both sides use (see PEER_SETTINGS)",
+    )
     parser.add_argument("--peers-timeout", type=int, default=900, help="seconds")
     parser.add_argument("--quick", action="store_true", help="smoke run: tiny everything")
     parser.add_argument("--json", help="write the numbers to this file")
@@ -417,6 +504,10 @@ def main(argv: list[str] | None = None) -> int:
 
     def steps_for(seeds: int) -> int:
         return args.steps_per_seed or default_steps_per_seed(seeds)
+
+    def peer_steps(name: str, seeds: int) -> int:
+        # rejax's own setting learns from 1,000 steps on: give it a few thousand more.
+        return max(steps_for(seeds), 6_000) if name == "rejax" else steps_for(seeds)
 
     info = _common.machine_info(extra_packages=("gymnax",))
     _common.print_header("Training throughput: jaxdqn.train against the number of seeds", info)
@@ -431,12 +522,20 @@ def main(argv: list[str] | None = None) -> int:
     rows: list[Row] = []
     measured: dict[tuple, Row] = {}
 
-    def measure(section: str, env_name: str, seeds: int, tf: int, group: int, steps: int) -> Row:
-        key = (env_name, seeds, tf, group, steps)
+    def measure(
+        section: str,
+        env_name: str,
+        seeds: int,
+        tf: int,
+        group: int,
+        steps: int,
+        setting: dict[str, Any] | None = None,
+    ) -> Row:
+        key = (env_name, seeds, tf, group, steps, json.dumps(setting, sort_keys=True))
         if key in measured:
             row = Row(**{**asdict(measured[key]), "section": section})
         else:
-            row, config, plan = run_training(section, env_name, seeds, tf, group, steps)
+            row, config, plan = run_training(section, env_name, seeds, tf, group, steps, setting)
             if not args.no_learner:
                 add_ceiling(row, config, plan)
             measured[key] = row
@@ -469,31 +568,36 @@ def main(argv: list[str] | None = None) -> int:
             f"CPU-second: G = {best_cpu.group_size} ({best_cpu.steps_per_cpu_s:,.0f})"
         )
 
-    peers = None
+    peers: dict[str, Any] = {}
     if args.peers:
-        print("\n## 3. peers: rejax DQN on CartPole-v1 (train_freq 1)")
-        steps_list = [steps_for(s) for s in args.peers_seeds]
-        peers = run_peers(args.peers_seeds, steps_list, args.peers_timeout)
-        if peers is not None:
-            print(f"rejax venv: {peers['versions']}, devices {peers['devices']}")
+        for name in args.peers_settings:
+            sides = PEER_SETTINGS[name]
+            print(f"\n## 3. peers: rejax DQN on CartPole-v1, setting {name!r}")
+            print(f"rejax: {sides['rejax']}\njaxdqn: {sides['jaxdqn']}")
+            steps_list = [peer_steps(name, s) for s in args.peers_seeds]
+            result = run_peers(args.peers_seeds, steps_list, sides["rejax"], args.peers_timeout)
+            if result is None:
+                continue
+            peers[name] = result
+            print(f"rejax venv: {result['versions']}, devices {result['devices']}")
             print(
                 f"{'seeds':>5} {'rejax st/s':>10} {'jaxdqn st/s':>11} {'jaxdqn/rejax':>12} "
                 f"{'rejax st/CPU-s':>14} {'jaxdqn st/CPU-s':>15} {'per CPU-s':>9}"
             )
-            for p in peers["rows"]:
-                ours = next(
-                    (
-                        r
-                        for r in rows
-                        if r.env == "CartPole-v1"
-                        and r.seeds == p["seeds"]
-                        and r.train_freq == 1
-                        and r.group_size == 8
-                    ),
-                    None,
+            for p in result["rows"]:
+                fields = dict(sides["jaxdqn"])
+                tf = fields.pop("train_freq")
+                ours = measure(
+                    f"peers:{name}",
+                    "CartPole-v1",
+                    p["seeds"],
+                    tf,
+                    8,
+                    p["steps_per_seed"],
+                    fields or None,
                 )
-                if ours is None:
-                    ours = measure("peers", "CartPole-v1", p["seeds"], 1, 8, p["steps_per_seed"])
+                p["jaxdqn_steps_per_s"] = ours.steps_per_s
+                p["jaxdqn_steps_per_cpu_s"] = ours.steps_per_cpu_s
                 print(
                     f"{p['seeds']:>5} {p['steps_per_s']:>10,.0f} {ours.steps_per_s:>11,.0f} "
                     f"{ours.steps_per_s / p['steps_per_s']:>12.2f} {p['steps_per_cpu_s']:>14,.0f} "
@@ -502,8 +606,9 @@ def main(argv: list[str] | None = None) -> int:
                 )
             print(
                 "rejax: one jit of vmap(DQN.train) per device (its seeds split evenly over the "
-                "devices, no padding), timed over the whole second call (compiled); jaxdqn: "
-                "the CartPole-v1 train_freq=1 row above."
+                "devices, no padding), timed over the whole second call (compiled, its "
+                "fill_buffer phase included); jaxdqn: rates after the first chunk "
+                "(compile and learning_starts excluded)."
             )
 
     print(f"\npeak RSS {_common.peak_rss_mib():.0f} MiB; {_common.load_now()}")
