@@ -55,13 +55,12 @@ from gymnasium import spaces
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv
 
 from jaxdqn.agents import buffer as replay
-from jaxdqn.agents.dqn import Hyper, epsilon, make_optimizer, select_actions
+from jaxdqn.agents.dqn import Hyper, epsilon, select_actions
 from jaxdqn.agents.networks import QNetwork
 from jaxdqn.config import DQNConfig
 from jaxdqn.results import TrainResult
 from jaxdqn.train import (
     _STREAM_EVAL,
-    _STREAM_INIT,
     _STREAM_STEP,
     Plan,
     RunnerState,
@@ -70,6 +69,7 @@ from jaxdqn.train import (
     _learn,
     _Progress,
     _seed_key,
+    fresh_state,
     make_plan,
 )
 
@@ -273,33 +273,9 @@ jax.tree_util.register_dataclass(
 
 
 def init_seed(plan: Plan, seed: jax.Array, hyper: Hyper, first_obs: jax.Array) -> RunnerState:
-    """``train.init_seed`` with the first observations ``[E, D]`` from the host's reset.
-
-    The network is drawn from the same key as in ``train.init_seed``; the environment state
-    lives on the host (``env_state``/``env_params`` are empty).
-    """
-    c = plan.config
-    key_net, _ = jax.random.split(_seed_key(plan, seed, _STREAM_INIT))
-    params = plan.network.init(key_net, jnp.zeros((1, *plan.obs_shape), plan.obs_dtype))
-    optimizer = make_optimizer(c, hyper.learning_rate, hyper.max_grad_norm)
-    return RunnerState(
-        seed=jnp.asarray(seed, jnp.int32),
-        hyper=hyper,
-        env_params=None,
-        params=params,
-        target_params=params,
-        opt_state=optimizer.init(params),
-        env_state=None,
-        obs=first_obs,
-        buffer=replay.init(first_obs, plan.rows, plan.slots),
-        episode_return=jnp.zeros((c.num_envs,), jnp.float32),
-        episode_length=jnp.zeros((c.num_envs,), jnp.int32),
-        episodes_done=jnp.int32(0),
-        num_updates=jnp.int32(0),
-        diverged=jnp.bool_(False),
-        diverged_step=jnp.int32(-1),
-        eval_returns=jnp.zeros((0, c.eval_episodes), jnp.float32),  # evaluated on the host
-    )
+    """``train.init_seed`` with the first observations ``[E, D]`` from the host's reset:
+    the same network and optimizer; the environments and their evaluation live on the host."""
+    return fresh_state(plan, seed, hyper, first_obs, None, None, num_evals=0)
 
 
 def act(plan: Plan, state: RunnerState, t: jax.Array) -> tuple[jax.Array, jax.Array]:

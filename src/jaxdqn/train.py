@@ -222,14 +222,30 @@ def _seed_key(plan: Plan, seed: jax.Array, stream: int) -> jax.Array:
 
 def init_seed(plan: Plan, seed: jax.Array, hyper: Hyper, env_params: Any) -> RunnerState:
     """A seed's initial state: its network, optimizer, environments and empty buffer."""
-    c = plan.config
-    key_net, key_env = jax.random.split(_seed_key(plan, seed, _STREAM_INIT))
-    dummy = jnp.zeros(plan.obs_shape, plan.obs_dtype)
-    params = plan.network.init(key_net, dummy[None])
-    optimizer = make_optimizer(c, hyper.learning_rate, hyper.max_grad_norm)
+    _, key_env = jax.random.split(_seed_key(plan, seed, _STREAM_INIT))
     obs, env_state = jax.vmap(plan.env.reset, in_axes=(0, None))(
-        jax.random.split(key_env, c.num_envs), env_params
+        jax.random.split(key_env, plan.config.num_envs), env_params
     )
+    return fresh_state(plan, seed, hyper, obs, env_params, env_state, plan.num_evals)
+
+
+def fresh_state(
+    plan: Plan,
+    seed: jax.Array,
+    hyper: Hyper,
+    obs: jax.Array,
+    env_params: Any,
+    env_state: Any,
+    num_evals: int,
+) -> RunnerState:
+    """A seed's state before its first step, given its environments' first observations
+    ``obs`` ``[E, ...]``: the network from the seed's init key, the optimizer, an empty
+    buffer. Shared by ``init_seed`` and the host trainer (whose environments live on the
+    host: ``env_params``/``env_state`` None there)."""
+    c = plan.config
+    key_net, _ = jax.random.split(_seed_key(plan, seed, _STREAM_INIT))
+    params = plan.network.init(key_net, jnp.zeros((1, *plan.obs_shape), plan.obs_dtype))
+    optimizer = make_optimizer(c, hyper.learning_rate, hyper.max_grad_norm)
     return RunnerState(
         seed=jnp.asarray(seed, jnp.int32),
         hyper=hyper,
@@ -246,7 +262,7 @@ def init_seed(plan: Plan, seed: jax.Array, hyper: Hyper, env_params: Any) -> Run
         num_updates=jnp.int32(0),
         diverged=jnp.bool_(False),
         diverged_step=jnp.int32(-1),
-        eval_returns=jnp.full((plan.num_evals, c.eval_episodes), jnp.nan, jnp.float32),
+        eval_returns=jnp.full((num_evals, c.eval_episodes), jnp.nan, jnp.float32),
     )
 
 
