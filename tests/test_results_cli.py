@@ -123,6 +123,9 @@ def test_unknown_option_is_refused(capsys):
         ({"exploration": "greedy"}, "exploration"),
         ({"total_timesteps": 2.5}, "total_timesteps"),
         ({"replay": "yes"}, "replay"),
+        ({"max_grad_norm": float("nan")}, "max_grad_norm"),
+        ({"max_grad_norm": float("-inf")}, "max_grad_norm"),
+        ({"learning_rate": float("inf")}, "learning_rate"),
     ],
 )
 def test_config_names_the_bad_field(changes, field):
@@ -133,3 +136,21 @@ def test_config_names_the_bad_field(changes, field):
 def test_config_json_round_trip():
     config = jaxdqn.DQNConfig(net_arch=(32, 32), exploration="boltzmann", double_dqn=True)
     assert jaxdqn.DQNConfig.from_dict(json.loads(config.to_json())) == config
+
+
+def test_infinite_clip_norm_is_no_clipping():
+    import jax
+    import jax.numpy as jnp
+    import optax
+
+    from jaxdqn.agents.dqn import make_optimizer
+
+    config = jaxdqn.DQNConfig(max_grad_norm=float("inf"), learning_rate=1e-2)
+    assert jaxdqn.DQNConfig.from_dict(json.loads(config.to_json())) == config
+    params = {"w": jnp.arange(4.0)}
+    grads = {"w": jnp.full(4, 1e6)}  # a norm far above any finite default
+    clipped_off = make_optimizer(config)
+    plain = optax.adam(1e-2, eps=config.adam_eps)
+    ours, _ = clipped_off.update(grads, clipped_off.init(params), params)
+    theirs, _ = plain.update(grads, plain.init(params), params)
+    assert jax.tree.all(jax.tree.map(lambda a, b: bool(jnp.array_equal(a, b)), ours, theirs))

@@ -49,7 +49,7 @@ class DQNConfig:
 
     Learning:
       learning_rate, optimizer ("adam" by default, as SB3), adam_eps, max_grad_norm (global
-      gradient-norm clip), loss ("huber" = SB3's smooth L1, or "mse" = mean squared error),
+      gradient-norm clip; ``math.inf`` turns it off), loss ("huber" = SB3's smooth L1, or "mse" = mean squared error),
       gamma, n_steps (n-step returns), double_dqn, dueling.
 
     Replay:
@@ -135,7 +135,7 @@ class DQNConfig:
             if kind in ("float",):
                 if isinstance(value, bool) or not isinstance(value, int | float):
                     fail(name, "must be a number")
-                if not math.isfinite(value):
+                if not math.isfinite(value) and not (name == "max_grad_norm" and value > 0):
                     fail(name, "must be finite")
             if kind in ("bool",) and not isinstance(value, bool):
                 fail(name, "must be True or False")
@@ -172,8 +172,8 @@ class DQNConfig:
             fail("epsilon_decay", "must be in (0, 1]")
         if self.temperature <= 0:
             fail("temperature", "must be > 0")
-        if self.max_grad_norm <= 0:
-            fail("max_grad_norm", "must be > 0")
+        if not self.max_grad_norm > 0:
+            fail("max_grad_norm", "must be > 0 (math.inf: no clipping)")
         if self.adam_eps <= 0:
             fail("adam_eps", "must be > 0")
         choices = {

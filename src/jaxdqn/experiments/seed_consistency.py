@@ -52,12 +52,15 @@ _BASE = DQNConfig(
     exploration_initial_eps=1.0,
     epsilon_decay=0.995,
     exploration_final_eps=0.01,
+    # The report clips no gradient (SB3's default would clip at norm 10): with clipping at 10,
+    # 0 of 10 seeds reached a 100-episode mean of 200 within 600k steps (README).
+    max_grad_norm=math.inf,
 )
 #: ``full``: 600k steps per seed. The report counts episodes, not steps (solved after 683 and
-#: on average 729); an episode lasts at most 1000 steps, and about 300 on average in the
-#: full-scale run in the README, so 600k steps leave room for ~2000 episodes. 10 seeds take
-#: ~40 min here (2 cores, host-stepped Box2D); a seed that has not solved by the end is
-#: counted as unsolved, never at the budget.
+#: on average 729); an episode lasts at most 1000 steps, and 520–700 on average in the
+#: full-scale runs in the README, so 600k steps are 850–1150 episodes. 10 seeds take ~30 min
+#: here (2 cores, host-stepped Box2D); a seed that has not solved by the end is counted as
+#: unsolved, never at the budget.
 BUDGETS: dict[str, DQNConfig] = {
     "full": _BASE,
     "quick": _BASE.replace(total_timesteps=30_000),
