@@ -10,8 +10,8 @@ device, vmapped over seeds in groups of ``config.seed_group_size`` exactly as in
 One vector step ``t`` of the host loop:
 
 1. the host steps the vector env with the actions it holds (``device_get``, one per step);
-2. it stacks next observations, final observations, rewards and flags of every seed into one
-   array each and moves them with one ``device_put``;
+2. it packs next observations, final observations, rewards and flags of every seed into one
+   array per seed group (``pack_transition``) and moves them with one ``device_put``;
 3. one jitted call per device stores transition ``t`` in each seed's buffer, maybe learns
    (same schedule as ``train.iteration``: ``learning_starts``, ``train_freq``,
    ``gradient_steps``, ``target_update_interval`` with ``tau``, the divergence freeze), and
@@ -75,11 +75,10 @@ from jaxdqn.train import (
 
 PREFIX = "gymnasium:"
 Vectorization = Literal["sync", "async"]
-# "sync" for now: no worker processes, and it runs environments registered only in the calling
-# process. Measured on the 2-core CPU (benchmarks/host_throughput.py, load ~10 from other
-# jobs), LunarLander-v3: async 1.54x faster at 10 seeds (1,822 vs 1,186 env-steps/s) but
-# 0.72x at 64 seeds (1,823 vs 2,541: 64 worker processes on 2 cores). Acrobot-v1 was still
-# being measured; revisit the default once that table is complete.
+# "sync": no worker processes, and it runs environments registered only in the calling
+# process. Measured on the 2-core CPU (benchmarks/host_throughput.py --steps 4000, once the
+# transfers were packed), async/sync was 0.43x (LunarLander-v3) and 0.53x (Acrobot-v1) at 10
+# seeds, 0.51x and 0.42x at 64: with two cores, worker processes only add IPC.
 DEFAULT_VECTORIZATION: Vectorization = "sync"
 
 
@@ -239,7 +238,8 @@ class Transition:
 def pack_transition(step: Transition) -> np.ndarray:
     """Every field of ``step`` as columns of one array ``[..., E, 2D + 3]`` (next obs, final
     obs, reward, terminated, truncated): one host-to-device transfer per group and step
-    instead of five (measured in benchmarks/host_throughput.py's note in host.py's header)."""
+    instead of five (with the step counter as a NumPy scalar, 1.7x the env-steps/s of 10
+    LunarLander seeds: 2,380 against 1,400, measured side by side on the shared 2-core CPU)."""
     dtype = np.result_type(step.next_obs.dtype, np.float32)
     return np.concatenate(
         [
