@@ -17,7 +17,7 @@ from nbclient import NotebookClient
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOK_DIR = ROOT / "notebooks"
-#: The notebooks the README links, and the figures each must save.
+#: The notebooks the issue asks for (the README links every notebook: test below).
 EXPECTED = {
     "maze_tabular_vs_dqn.ipynb",
     "reach_vector_vs_image.ipynb",
