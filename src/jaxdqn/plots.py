@@ -2,10 +2,8 @@
 
 from __future__ import annotations
 
-import matplotlib
-
-matplotlib.use("Agg")  # files, never a window: experiments run headless
-
+# No backend is forced: a notebook keeps its inline figures, and a machine without a display
+# falls back to Agg by itself; experiments only save figures and close them.
 import matplotlib.pyplot as plt
 import numpy as np
 
