@@ -146,11 +146,13 @@ def main() -> None:
 
     sb3_rows = []
     if args.sb3 and importlib.util.find_spec("stable_baselines3") is not None:
-        print("\nSB3 DQN, one seed (second half of the run):")
+        print("\nSB3 DQN, one seed (second half of the run); jaxdqn batched / SB3 per seed count:")
+        print(f"{'env':<28}{'SB3':>12}" + "".join(f"{f'{n} seeds':>10}" for n in args.seeds))
         for env in ENVS:
             value = sb3_rate(env, args.steps)
-            sb3_rows.append({"env": env, "sb3": value})
-            print(f"{env:<28}{value:>12,.0f}")
+            ratios = {r["seeds"]: r["batched"] / value for r in rows if r["env"] == env}
+            sb3_rows.append({"env": env, "sb3": value, "jaxdqn_over_sb3": ratios})
+            print(f"{env:<28}{value:>12,.0f}" + "".join(f"{ratios[n]:>10.1f}" for n in args.seeds))
     else:
         print(
             "\nSB3 comparison skipped: "
