@@ -6,8 +6,9 @@ compile excluded (a warm-up call), ``block_until_ready`` around every timed call
 alternate between the contenders so that load from other processes falls on them alike:
 
 - ``adapted``: ``BraxReacher-v0``'s ``env.step`` (a random discrete action looked up in the
-  action table, Brax's step, the time limit, and the protocol's auto-reset, which evaluates a
-  fresh Brax reset every step and selects it where an episode ended);
+  action table, Brax's step, the time limit, and the protocol's auto-reset from a fresh key,
+  computed lazily: only in the steps where an episode of the batch ended, ``core.reset_where``;
+  computing it every step and selecting cost 0.81-0.88x of ``brax-raw`` at batch 64 and 1024);
 - ``brax-raw``: the raw Brax env's ``step`` on a random row of the same action table: no time
   limit, no reset (the physics alone; an upper bound);
 - ``brax-wrapped``: ``brax.envs.create("reacher", episode_length=50)``, Brax's own training

@@ -66,7 +66,9 @@ def main() -> None:
     env.pop("JAXDQN_CPU_DEVICES", None)
     if not args.real:
         flags = env.get("XLA_FLAGS", "")
-        env["XLA_FLAGS"] = f"{flags} --xla_force_host_platform_device_count={max(args.devices)}".strip()
+        env["XLA_FLAGS"] = (
+            f"{flags} --xla_force_host_platform_device_count={max(args.devices)}".strip()
+        )
     rows = []
     for n in [n for _ in range(args.repeats) for n in args.devices]:
         start = time.perf_counter()

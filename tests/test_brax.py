@@ -89,23 +89,24 @@ def test_too_many_product_actions_are_refused():
 
 @pytest.fixture(scope="module")
 def reacher_steps(reacher):
-    """One batched step of every discrete action from the same reset, adapted and Brax's."""
+    """One batched step of every discrete action from the same reset, adapted and Brax's; and
+    the jitted function, which takes the parameters (the time limit) as an argument."""
     env, params = reacher
     num = env.num_actions
     actions = jnp.arange(num, dtype=jnp.int32)
 
     @jax.jit
-    def adapted(reset_keys, step_keys):
+    def adapted(reset_keys, step_keys, params):
         obs, state = jax.vmap(env.reset, in_axes=(0, None))(reset_keys, params)
         stepped = jax.vmap(env.step, in_axes=(0, 0, 0, None))(step_keys, state, actions, params)
         return obs, state, stepped
 
     reset_keys = jax.random.split(jax.random.key(0), num)
     step_keys = jax.random.split(jax.random.key(1), num)
-    obs, state, stepped = adapted(reset_keys, step_keys)
+    obs, state, stepped = adapted(reset_keys, step_keys, params)
     brax_step = jax.jit(jax.vmap(env.brax_env.step))
     expected = brax_step(state.brax_state, env.continuous_action(actions))
-    return obs, state, stepped, expected
+    return obs, state, stepped, expected, adapted
 
 
 def _close(got, expected, where: str) -> None:
@@ -117,7 +118,7 @@ def _close(got, expected, where: str) -> None:
 
 def test_jitted_step_equals_braxs_own_step(reacher, reacher_steps):
     env, _ = reacher
-    obs, state, stepped, expected = reacher_steps
+    obs, state, stepped, expected, _ = reacher_steps
     _close(obs, state.brax_state.obs, "reset obs")
     space = env.observation_space()
     assert np.isfinite(space.low).all() and np.isfinite(space.high).all()
@@ -141,9 +142,29 @@ def test_jitted_step_equals_braxs_own_step(reacher, reacher_steps):
         _close(got, want, f"brax_state{jax.tree_util.keystr(path)}")
 
 
+def test_the_step_that_reaches_the_time_limit_resets_from_a_fresh_key(reacher, reacher_steps):
+    """The lazy reset's taken branch: every env truncates at a limit of one step."""
+    env, params = reacher
+    _, state, _, expected, adapted = reacher_steps
+    num = env.num_actions
+    step_keys = jax.random.split(jax.random.key(1), num)
+    _, _, stepped = adapted(
+        jax.random.split(jax.random.key(0), num), step_keys, params.replace(max_steps_in_episode=1)
+    )
+    next_obs, next_state, reward, terminated, truncated, info = stepped
+    assert np.all(truncated) and not np.any(terminated)
+    assert np.all(np.asarray(next_state.time) == 0)
+    _close(info["final_observation"], expected.obs, "final_observation")
+    _close(reward, expected.reward, "reward")
+    reset_keys = jax.vmap(lambda k: jax.random.split(k)[1])(step_keys)  # as Environment.step
+    fresh_obs, _ = jax.jit(jax.vmap(env.reset, in_axes=(0, None)))(reset_keys, params)
+    _close(next_obs, fresh_obs, "obs after the reset")
+    assert not np.allclose(np.asarray(next_obs), np.asarray(state.brax_state.obs))
+
+
 def test_render_is_an_rgb_frame(reacher, reacher_steps):
     env, params = reacher
-    _, state, _, _ = reacher_steps
+    _, state, _, _, _ = reacher_steps
     frame = jax.jit(env.render)(jax.tree.map(lambda x: x[0], state), params)
     assert frame.dtype == jnp.uint8 and frame.shape == (env.render_size, env.render_size, 3)
     assert len(np.unique(np.asarray(frame).reshape(-1, 3), axis=0)) > 3  # not blank

@@ -18,6 +18,7 @@ import pytest
 
 import jaxdqn
 from jaxdqn.envs import CORE_ENV_IDS
+from jaxdqn.envs.core import reset_where
 
 NUM_ENVS = 8
 ROLLOUT_STEPS = 100  # both rollouts: one compilation serves the two
@@ -30,7 +31,10 @@ def _make(case: tuple[str, str]):
         import gymnax  # here, not at the top: jaxdqn sets JAX's CPU devices up when imported first
 
         return gymnax.make(env_id)
-    return jaxdqn.make(env_id)
+    env, params = jaxdqn.make(env_id)
+    if source == "lazy":  # the same environment, resetting through reset_where
+        env.reset_lazily = True
+    return env, params
 
 
 def _case_param(source: str, env_id: str):
@@ -43,8 +47,10 @@ def _case_param(source: str, env_id: str):
 
 
 # Brax environments are checked in test_brax.py: their compilations take tens of seconds.
+# Their lazy reset (reset_lazily) is checked here too, on Tank, whose reset draws a random level.
 CASES = [_case_param("jaxdqn", env_id) for env_id in CORE_ENV_IDS] + [
-    _case_param("gymnax", "CartPole-v1")
+    _case_param("gymnax", "CartPole-v1"),
+    _case_param("lazy", "Tank-v0"),
 ]
 
 
@@ -304,3 +310,62 @@ def test_observations_stay_inside_the_declared_bounds(case: Case):
             assert inside.all(), (
                 f"{case.name}: {name} leaves the declared bounds, e.g. {flat[~inside][0]}"
             )
+
+
+# ----------------------------------------------------------------- the lazy reset
+
+
+def _select_reference(pred, keys, scale, otherwise):
+    fresh = jax.vmap(jax.vmap(lambda k: scale * jax.random.normal(k, (3,))))(keys)
+    return jnp.where(pred[..., None], fresh, otherwise)
+
+
+def test_reset_where_is_a_select_under_nested_vmap():
+    """Per element, bit for bit, what ``jnp.where`` over a computed reset gives."""
+
+    def one(pred, key, scale, otherwise):
+        return reset_where(
+            pred, lambda k, s: s * jax.random.normal(k, (3,)), (key, scale), otherwise
+        )
+
+    keys = jax.random.split(jax.random.key(0), 12).reshape(3, 4)
+    otherwise = jnp.arange(36, dtype=jnp.float32).reshape(3, 4, 3)
+    scale = jnp.float32(2.0)  # unbatched: broadcast by the vmap rule
+    nested = jax.jit(jax.vmap(jax.vmap(one, in_axes=(0, 0, None, 0)), in_axes=(0, 0, None, 0)))
+    for pred in (
+        np.array([[True, False, False, True], [False] * 4, [False, True, False, False]]),
+        np.zeros((3, 4), bool),
+        np.ones((3, 4), bool),
+    ):
+        got = nested(jnp.asarray(pred), keys, scale, otherwise)
+        want = _select_reference(jnp.asarray(pred), keys, scale, otherwise)
+        assert np.array_equal(np.asarray(got), np.asarray(want)), pred
+    single = jax.jit(one)
+    assert np.array_equal(single(True, keys[0, 0], scale, otherwise[0, 0]), want[0, 0])
+    assert np.array_equal(single(False, keys[0, 0], scale, otherwise[0, 0]), otherwise[0, 0])
+
+
+def test_reset_where_computes_the_reset_only_in_steps_where_some_element_needs_it():
+    """Counted by a callback inside the reset: under a vmapped select it would run every step."""
+    calls = []
+
+    def reset_fn(key):
+        jax.debug.callback(lambda: calls.append(1))
+        return jax.random.normal(key, (2,))
+
+    def step(otherwise, inputs):
+        pred, keys = inputs
+        out = jax.vmap(lambda p, k, o: reset_where(p, reset_fn, (k,), o))(pred, keys, otherwise)
+        return out, None
+
+    steps, batch = 10, 4
+    pred = np.zeros((steps, batch), bool)
+    pred[2, 1] = pred[5, 0] = pred[5, 3] = pred[9, 2] = True
+    keys = jax.random.split(jax.random.key(1), steps * batch).reshape(steps, batch)
+    jax.block_until_ready(
+        jax.jit(lambda o, p, k: jax.lax.scan(step, o, (p, k)))(
+            jnp.zeros((batch, 2)), jnp.asarray(pred), keys
+        )
+    )
+    jax.effects_barrier()
+    assert len(calls) == 3  # steps 2, 5 and 9, once each for the whole batch

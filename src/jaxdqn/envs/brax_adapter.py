@@ -26,6 +26,10 @@ wraps a *raw* Brax environment (``brax.envs.get_environment(name, backend=...)``
   ``AutoResetWrapper``, ``VmapWrapper``...; a Brax env wrapped in one is refused): the time
   limit is ``state.time`` against ``params.max_steps_in_episode``, and the base class resets
   from a fresh key in the step that ends an episode, returning ``info["final_observation"]``.
+  The reset is computed lazily (``reset_lazily``): under ``vmap`` only in the steps where some
+  episode of the batch ended, so the adapter costs nothing measurable over Brax's own step.
+  Under ``jax.grad`` the adapted step does not differentiate (``custom_vmap``, which the lazy
+  reset uses, has no reverse-mode rule); DQN never differentiates an environment.
 - **Done mapping.** Brax's ``state.done`` (a float, set by a raw env on a real termination
   such as a hopper falling) becomes ``terminated = done != 0``. A raw Brax env never
   truncates (truncation is ``EpisodeWrapper``'s ``info["truncation"]``, not applied), so
@@ -293,6 +297,10 @@ class BraxDiscrete(Environment[BraxEnvState, BraxParams]):
     (``"xy"``, ``"xz"`` or ``"yz"``), ``view_radius`` (metres, or ``None`` to follow the
     bodies): ``render``'s frame.
     """
+
+    #: A Brax reset is a physics initialisation, near a step's cost: compute it only in the
+    #: steps where an episode of the batch ends (``core.reset_where``).
+    reset_lazily = True
 
     def __init__(
         self,

@@ -8,7 +8,9 @@ jaxdqn environment is usable by gymnax code:
 
 ``step`` resets automatically when an episode ends (terminated or truncated). The reset is
 drawn from a fresh key split off the step key, so consecutive episodes start from different
-states. The observation reached *before* the reset is returned as
+states. It is computed every step and selected where an episode ended, or, for an environment
+with ``reset_lazily = True``, only in steps where an episode of the batch ended
+(``reset_where``). The observation reached *before* the reset is returned as
 ``info["final_observation"]``: a learner bootstraps from it on truncation.
 
 State and parameters are frozen pytrees (``flax.struct.dataclass``). Fields that may differ
@@ -20,13 +22,14 @@ static: attributes of the environment object, fixed when it is made.
 from __future__ import annotations
 
 import abc
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from typing import Any, Generic, TypeVar
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 from flax import struct
+from jax.custom_batching import custom_vmap
 
 
 @struct.dataclass
@@ -107,6 +110,52 @@ class Box(Space):
         return jnp.logical_and(jnp.all(x >= self.low), jnp.all(x <= self.high))
 
 
+def _where(pred: jax.Array, on_true: Any, on_false: Any) -> Any:
+    """``jnp.where`` over two pytrees, ``pred`` [*batch] broadcast over each leaf's trailing axes."""
+
+    def pick(new: jax.Array, old: jax.Array) -> jax.Array:
+        return jnp.where(pred.reshape(pred.shape + (1,) * (new.ndim - pred.ndim)), new, old)
+
+    return jax.tree.map(pick, on_true, on_false)
+
+
+def reset_where(pred: jax.Array, reset_fn: Callable, args: tuple, otherwise: Any) -> Any:
+    """``where(pred, reset_fn(*args), otherwise)``, with ``reset_fn`` run only when it is needed.
+
+    Per element this is a select, so a seed's result never depends on its neighbours. The cost
+    is not: under ``vmap`` a ``lax.cond`` on a batched ``pred`` becomes a ``select`` that runs
+    the reset every step. Here a ``custom_vmap`` rule lifts the predicate through every vmapped
+    axis, so the one ``lax.cond`` sits outside them all on ``any(pred)`` of the whole batch:
+    the reset runs in the steps where some episode of the batch ended, for the whole batch,
+    and is skipped in the others. Measured on Brax's reacher at batch 64 (its reset is a
+    physics initialisation): the adapted step went from 0.81× Brax's raw step to ~1.0×
+    (``benchmarks/brax_throughput.py``). ``pred``: bool ``[]``; ``args`` and ``otherwise``:
+    pytrees of one element's arrays; ``reset_fn(*args)`` has ``otherwise``'s structure.
+    """
+    depth = pred.ndim
+
+    @custom_vmap
+    def run(pred, args, otherwise):
+        def compute(pred, args, otherwise):
+            batched = reset_fn
+            for _ in range(depth):
+                batched = jax.vmap(batched)
+            return _where(pred, batched(*args), otherwise)
+
+        return jax.lax.cond(jnp.any(pred), compute, lambda p, a, o: o, pred, args, otherwise)
+
+    @run.def_vmap
+    def lift(axis_size, in_batched, pred, args, otherwise):
+        def broadcast(x, batched):
+            return x if batched else jnp.broadcast_to(x, (axis_size, *jnp.shape(x)))
+
+        pred, args, otherwise = jax.tree.map(broadcast, (pred, args, otherwise), tuple(in_batched))
+        out = reset_where(pred, reset_fn, args, otherwise)
+        return out, jax.tree.map(lambda _: True, out)
+
+    return run(jnp.asarray(pred, bool), args, otherwise)
+
+
 class Environment(abc.ABC, Generic[TEnvState, TEnvParams]):
     """Base class of a pure-JAX environment (gymnax v1.0 protocol).
 
@@ -117,6 +166,11 @@ class Environment(abc.ABC, Generic[TEnvState, TEnvParams]):
 
     #: The registered id (``"Tank-v0"``); set by subclasses.
     id: str = ""
+    #: Compute the reset only in steps where an episode of the batch ended (``reset_where``),
+    #: instead of every step and selecting. For environments whose reset costs about what a step
+    #: does (Brax's physics initialisation). For a small state the select is as cheap: Tank,
+    #: 8 and 64 seeds, env steps per CPU-second changed by -9% and +4%, within the noise.
+    reset_lazily: bool = False
 
     @property
     @abc.abstractmethod
@@ -197,9 +251,11 @@ class Environment(abc.ABC, Generic[TEnvState, TEnvParams]):
         terminated = jnp.asarray(terminated, dtype=bool)
         truncated = jnp.logical_and(self.is_truncated(state_step, params), ~terminated)
         done = jnp.logical_or(terminated, truncated)
-        obs_reset, state_reset = self.reset_env(key_reset, params)
-        # The environment state is small; selecting between the two is cheaper than a cond.
-        state = jax.tree.map(lambda r, s: jnp.where(done, r, s), state_reset, state_step)
-        obs = jnp.where(done, obs_reset, obs_step)
+        if self.reset_lazily:
+            obs, state = reset_where(
+                done, self.reset_env, (key_reset, params), (obs_step, state_step)
+            )
+        else:
+            obs, state = _where(done, self.reset_env(key_reset, params), (obs_step, state_step))
         info = {**info, "final_observation": obs_step}
         return obs, state, jnp.asarray(reward, jnp.float32), terminated, truncated, info
