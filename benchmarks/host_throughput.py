@@ -13,8 +13,10 @@ follow it).
 Second table: ``vectorization="sync"`` (SyncVectorEnv) against ``"async"`` (AsyncVectorEnv,
 one worker process per sub-env), batched, the measurement behind ``host.py``'s default.
 
-Configuration: the Lunar Lander report's (``SEED_SYSTEMS.md`` §4): one hidden layer of 64,
-Adam 5e-4, batch 64, ``train_freq=4``, soft target update τ=1e-3 at every learning step.
+Configuration: the Lunar Lander report's (``SEED_SYSTEMS.md`` §4), as the seed-consistency
+experiment runs it (``seed_consistency.BUDGETS["full"]``, ``--steps`` long): one hidden layer
+of 64, Adam 5e-4, batch 64, ``train_freq=4``, soft target update τ=1e-3 at every learning
+step, no gradient clipping.
 
     python benchmarks/host_throughput.py                 # the default run, a few minutes
     python benchmarks/host_throughput.py --steps 4000    # longer runs per seed
@@ -32,28 +34,15 @@ import time
 
 import _common
 from jaxdqn import DQNConfig
+from jaxdqn.experiments import seed_consistency
 from jaxdqn.host import train_host
 
 ENVS = ("gymnasium:LunarLander-v3", "gymnasium:Acrobot-v1")
 
 
 def report_config(steps: int) -> DQNConfig:
-    return DQNConfig(
-        total_timesteps=steps,
-        learning_starts=min(500, steps // 4),
-        net_arch=(64,),
-        learning_rate=5e-4,
-        gamma=0.99,
-        loss="mse",
-        buffer_size=100_000,
-        batch_size=64,
-        train_freq=4,
-        target_update_interval=4,
-        tau=1e-3,
-        exploration="episode_decay",
-        exploration_final_eps=0.01,
-        epsilon_decay=0.995,
-    )
+    """The seed-consistency experiment's Lunar Lander config (the report's), ``steps`` long."""
+    return seed_consistency.BUDGETS["full"].replace(total_timesteps=steps)
 
 
 def rate(config: DQNConfig, env: str, seeds: list[int], vectorization: str = "sync") -> float:

@@ -58,9 +58,9 @@ _BASE = DQNConfig(
 )
 #: ``full``: 600k steps per seed. The report counts episodes, not steps (solved after 683 and
 #: on average 729); an episode lasts at most 1000 steps, and 520–700 on average in the
-#: full-scale runs in the README, so 600k steps are 850–1150 episodes. 10 seeds take ~30 min
-#: here (2 cores, host-stepped Box2D); a seed that has not solved by the end is counted as
-#: unsolved, never at the budget.
+#: full-scale runs in the README, so 600k steps are 850–1150 episodes. 10 seeds took 51 min
+#: here (the README's run; 30 min with clipping at 10), on 2 shared cores with host-stepped
+#: Box2D; a seed that has not solved by the end is counted as unsolved, never at the budget.
 BUDGETS: dict[str, DQNConfig] = {
     "full": _BASE,
     "quick": _BASE.replace(total_timesteps=30_000),
