@@ -56,7 +56,7 @@ import jaxdqn
 from jaxdqn import DQNConfig
 from jaxdqn.agents.buffer import Batch
 from jaxdqn.agents.dqn import dqn_loss, make_optimizer
-from jaxdqn.agents.networks import QNetwork
+from jaxdqn.agents.networks import q_network
 
 # ``jaxdqn.train`` is the function; the module (``estimate_memory``, ``make_plan``) is this.
 trainer = importlib.import_module("jaxdqn.train")
@@ -184,13 +184,7 @@ def learner_ceiling(
     num_groups = -(-seeds // group)
     devices = devices[: min(len(devices), num_groups)]
     groups_per_device = -(-num_groups // len(devices))
-    network = QNetwork(
-        num_actions=plan.num_actions,
-        net_arch=config.net_arch,
-        cnn_channels=config.cnn_channels,
-        dueling=config.dueling,
-        image=len(plan.obs_shape) == 3,
-    )
+    network = q_network(config, plan.num_actions, image=len(plan.obs_shape) == 3)
     optimizer = make_optimizer(config)
     batch_size = plan.batch_size
 

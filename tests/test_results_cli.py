@@ -126,6 +126,7 @@ def test_unknown_option_is_refused(capsys):
         ({"max_grad_norm": float("nan")}, "max_grad_norm"),
         ({"max_grad_norm": float("-inf")}, "max_grad_norm"),
         ({"learning_rate": float("inf")}, "learning_rate"),
+        ({"net_init": "xavier"}, "net_init"),
     ],
 )
 def test_config_names_the_bad_field(changes, field):
@@ -136,6 +137,13 @@ def test_config_names_the_bad_field(changes, field):
 def test_config_json_round_trip():
     config = jaxdqn.DQNConfig(net_arch=(32, 32), exploration="boltzmann", double_dqn=True)
     assert jaxdqn.DQNConfig.from_dict(json.loads(config.to_json())) == config
+
+
+def test_a_config_saved_before_net_init_existed_loads_as_what_trained_it():
+    saved = json.loads(jaxdqn.DQNConfig().to_json())
+    del saved["net_init"]
+    assert jaxdqn.DQNConfig.from_dict(saved).net_init == "lecun"
+    assert jaxdqn.DQNConfig().net_init == "torch"
 
 
 def test_infinite_clip_norm_is_no_clipping():

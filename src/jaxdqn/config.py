@@ -16,6 +16,7 @@ LossName = Literal["huber", "mse"]
 OptimizerName = Literal["adam", "rmsprop", "sgd"]
 ExplorationName = Literal["linear", "episode_decay", "boltzmann"]
 PrngName = Literal["threefry", "rbg", "unsafe_rbg"]
+InitName = Literal["torch", "lecun", "glorot"]
 
 #: Fields that do not change array shapes or the step schedule: ``jaxdqn.sweep`` varies them
 #: inside one compilation (one value per seed, vmapped). Every other field of a grid is run
@@ -63,6 +64,10 @@ class DQNConfig:
       net_arch: hidden layer sizes of the MLP (ReLU), SB3's ``[64, 64]``.
       cnn_channels: conv layers (3×3, stride 2, ReLU) used automatically for image
         observations (rank-3 observations, ``uint8`` scaled to [0, 1]) before ``net_arch``.
+      net_init: how weights and biases are drawn (``agents.networks.INITS``): "torch" (SB3's:
+        PyTorch's default, weights and biases uniform in ±1/√fan_in), "lecun" (flax's) or
+        "glorot" (Keras's). Measured on Tank-v0 at 100k steps with SB3's defaults, 32 seeds:
+        median greedy score 693 with "torch", 199 with "lecun" (64 seeds).
 
     Exploration:
       exploration: "linear" (SB3's schedule: ε from ``exploration_initial_eps`` to
@@ -108,6 +113,7 @@ class DQNConfig:
     n_steps: int = 1
     net_arch: tuple[int, ...] = (64, 64)
     cnn_channels: tuple[int, ...] = (16, 32)
+    net_init: InitName = "torch"
     replay: bool = True
     target_network: bool = True
     eval_freq: int = 0
@@ -181,6 +187,7 @@ class DQNConfig:
             "optimizer": ("adam", "rmsprop", "sgd"),
             "exploration": ("linear", "episode_decay", "boltzmann"),
             "prng_impl": ("threefry", "rbg", "unsafe_rbg"),
+            "net_init": ("torch", "lecun", "glorot"),
         }
         for name, allowed in choices.items():
             if getattr(self, name) not in allowed:
@@ -226,4 +233,5 @@ class DQNConfig:
         unknown = sorted(set(data) - set(cls.__dataclass_fields__))
         if unknown:
             raise ValueError(f"DQNConfig has no field(s) {', '.join(map(repr, unknown))}")
-        return cls(**data)
+        # Runs saved before ``net_init`` existed were trained with flax's default.
+        return cls(**{"net_init": "lecun", **data})

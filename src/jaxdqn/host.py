@@ -54,9 +54,8 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv
 
-from jaxdqn.agents import buffer as replay
-from jaxdqn.agents.dqn import Hyper, epsilon, select_actions
-from jaxdqn.agents.networks import QNetwork
+from jaxdqn.agents.dqn import Hyper
+from jaxdqn.agents.networks import QNetwork, q_network
 from jaxdqn.config import DQNConfig
 from jaxdqn.results import TrainResult
 from jaxdqn.train import (
@@ -66,11 +65,11 @@ from jaxdqn.train import (
     RunnerState,
     StepLog,
     _History,
-    _learn,
     _Progress,
-    _seed_key,
+    act,
     fresh_state,
     make_plan,
+    observe,
 )
 
 PREFIX = "gymnasium:"
@@ -278,67 +277,6 @@ def init_seed(plan: Plan, seed: jax.Array, hyper: Hyper, first_obs: jax.Array) -
     return fresh_state(plan, seed, hyper, first_obs, None, None, num_evals=0)
 
 
-def act(plan: Plan, state: RunnerState, t: jax.Array) -> tuple[jax.Array, jax.Array]:
-    """Actions ``[E]`` and ε of step ``t`` (the key and rule of ``train.iteration``)."""
-    c = plan.config
-    key = jax.random.fold_in(_seed_key(plan, state.seed, _STREAM_STEP), t)
-    key_act, _, _ = jax.random.split(key, 3)
-    eps = epsilon(c, state.hyper, t, state.episodes_done)
-    q = plan.network.apply(state.params, state.obs)
-    return select_actions(c, state.hyper, key_act, q, eps), jnp.asarray(eps, jnp.float32)
-
-
-def observe(
-    plan: Plan, state: RunnerState, t: jax.Array, action: jax.Array, step: Transition
-) -> tuple[RunnerState, jax.Array, jax.Array]:
-    """Store transition ``t``, maybe learn, maybe update the target: ``train.iteration``
-    after its environment step. Returns the state, the loss and the mean Q (``nan`` if no
-    update ran)."""
-    c = plan.config
-    key = jax.random.fold_in(_seed_key(plan, state.seed, _STREAM_STEP), t)
-    _, _, key_learn = jax.random.split(key, 3)
-    terminated = step.terminated
-    truncated = step.truncated & ~terminated
-    buffer = replay.add(
-        state.buffer, t, action, step.reward, terminated, truncated, step.next_obs, step.final_obs
-    )
-    done = terminated | truncated
-    episode_return = state.episode_return + step.reward
-    episode_length = state.episode_length + 1
-    state = state.replace(
-        obs=step.next_obs,
-        buffer=buffer,
-        episode_return=jnp.where(done, 0.0, episode_return),
-        episode_length=jnp.where(done, 0, episode_length),
-        episodes_done=state.episodes_done + done.sum(dtype=jnp.int32),
-    )
-
-    # Schedule decisions depend on t alone: real branches under vmap.
-    enough = replay.num_sampleable(t, plan.rows, c.n_steps) >= (
-        1 if c.replay else plan.rows - c.n_steps
-    )
-    learn_now = (
-        ((t + 1) * c.num_envs > c.learning_starts) & ((t + 1) % plan.train_every == 0) & enough
-    )
-    state, loss, q_mean = jax.lax.cond(
-        learn_now,
-        lambda s: _learn(plan, s, key_learn, t),
-        lambda s: (s, jnp.float32(jnp.nan), jnp.float32(jnp.nan)),
-        state,
-    )
-    if c.target_network:
-
-        def update_target(s):
-            tau = s.hyper.tau
-            target = jax.tree.map(
-                lambda p, q_: tau * p + (1.0 - tau) * q_, s.params, s.target_params
-            )
-            return s.replace(target_params=target)
-
-        state = jax.lax.cond((t + 1) % plan.target_every == 0, update_target, lambda s: s, state)
-    return state, loss, q_mean
-
-
 @functools.lru_cache(maxsize=16)
 def _group_programs(plan: Plan) -> tuple[Callable, Callable, Callable]:
     """Jitted ``(init, act, step)`` of one group of ``G`` seeds (vmapped), cached per plan so
@@ -352,7 +290,18 @@ def _group_programs(plan: Plan) -> tuple[Callable, Callable, Callable]:
 
     def step_group(group, t, action, packed):
         def one(s, a, row):
-            s, loss, q_mean = observe(plan, s, t, a, unpack_transition(row, s.obs.dtype))
+            step = unpack_transition(row, s.obs.dtype)
+            s, loss, q_mean = observe(
+                plan,
+                s,
+                t,
+                a,
+                step.next_obs,
+                step.final_obs,
+                step.reward,
+                step.terminated,
+                step.truncated,
+            )
             next_action, eps = act(plan, s, t + 1)
             # One host read per group and step: [next actions (E), ε, loss, mean Q] as
             # floats (an action index is exact in float32).
@@ -466,13 +415,7 @@ def _greedy_returns(
 
 
 def network_for(config: DQNConfig, host_env: HostEnv) -> QNetwork:
-    return QNetwork(
-        num_actions=host_env.num_actions,
-        net_arch=config.net_arch,
-        cnn_channels=config.cnn_channels,
-        dueling=config.dueling,
-        image=False,
-    )
+    return q_network(config, host_env.num_actions, image=False)
 
 
 def evaluate_host(

@@ -36,7 +36,7 @@ from jax.sharding import PartitionSpec as P
 
 from jaxdqn.agents import buffer as replay
 from jaxdqn.agents.dqn import Hyper, dqn_loss, epsilon, make_optimizer, select_actions
-from jaxdqn.agents.networks import QNetwork
+from jaxdqn.agents.networks import QNetwork, q_network
 from jaxdqn.config import SWEEPABLE_FIELDS, DQNConfig
 from jaxdqn.envs import make as make_env
 from jaxdqn.results import TrainResult
@@ -159,13 +159,7 @@ class Plan:
     @property
     def network(self) -> QNetwork:
         c = self.config
-        return QNetwork(
-            num_actions=self.num_actions,
-            net_arch=c.net_arch,
-            cnn_channels=c.cnn_channels,
-            dueling=c.dueling,
-            image=len(self.obs_shape) == 3,
-        )
+        return q_network(c, self.num_actions, image=len(self.obs_shape) == 3)
 
 
 def make_plan(config: DQNConfig, env: Any, env_params: Any) -> Plan:
@@ -346,37 +340,35 @@ def greedy_returns(
     return total
 
 
-def iteration(plan: Plan, state: RunnerState, t: jax.Array) -> tuple[RunnerState, StepLog]:
-    """One vector-environment step of one seed; ``t`` is unbatched."""
-    c = plan.config
-    env = plan.env
-    key = jax.random.fold_in(_seed_key(plan, state.seed, _STREAM_STEP), t)
-    key_act, key_env, key_learn = jax.random.split(key, 3)
+def observe(
+    plan: Plan,
+    state: RunnerState,
+    t: jax.Array,
+    action: jax.Array,
+    next_obs: jax.Array,
+    final_obs: jax.Array,
+    reward: jax.Array,
+    terminated: jax.Array,
+    truncated: jax.Array,
+) -> tuple[RunnerState, jax.Array, jax.Array]:
+    """Everything after the environment step ``t`` of one seed: store the transition, count
+    the episodes, maybe learn, maybe update the target. ``iteration`` and the host trainer
+    (``host.py``, whose environments step on the host) both call it.
 
-    eps = epsilon(c, state.hyper, t, state.episodes_done)
-    q = plan.network.apply(state.params, state.obs)
-    action = select_actions(c, state.hyper, key_act, q, eps)
-    next_obs, env_state, reward, terminated, truncated, info = jax.vmap(
-        env.step, in_axes=(0, 0, 0, None)
-    )(jax.random.split(key_env, c.num_envs), state.env_state, action, state.env_params)
+    Leaves ``[E, ...]``: ``next_obs`` is the observation the next action is taken in (after a
+    reset), ``final_obs`` the one the step reached (before it). Returns the state, the loss
+    and the mean Q (``nan`` where no update ran).
+    """
+    c = plan.config
+    key = jax.random.fold_in(_seed_key(plan, state.seed, _STREAM_STEP), t)
+    _, _, key_learn = jax.random.split(key, 3)  # iteration's (act, env, learn) split
     terminated = jnp.asarray(terminated, bool)
     truncated = jnp.asarray(truncated, bool) & ~terminated
-    buffer = replay.add(
-        state.buffer, t, action, reward, terminated, truncated, next_obs, info["final_observation"]
-    )
+    buffer = replay.add(state.buffer, t, action, reward, terminated, truncated, next_obs, final_obs)
     done = terminated | truncated
     episode_return = state.episode_return + reward
     episode_length = state.episode_length + 1
-    log = StepLog(
-        done=done,
-        episode_return=episode_return,
-        episode_length=episode_length,
-        loss=jnp.float32(jnp.nan),
-        q_mean=jnp.float32(jnp.nan),
-        epsilon=jnp.asarray(eps, jnp.float32),
-    )
     state = state.replace(
-        env_state=env_state,
         obs=next_obs,
         buffer=buffer,
         episode_return=jnp.where(done, 0.0, episode_return),
@@ -391,16 +383,12 @@ def iteration(plan: Plan, state: RunnerState, t: jax.Array) -> tuple[RunnerState
     learn_now = (
         ((t + 1) * c.num_envs > c.learning_starts) & ((t + 1) % plan.train_every == 0) & enough
     )
-
-    def learn(s):
-        s, loss, q_mean = _learn(plan, s, key_learn, t)
-        return s, loss, q_mean
-
-    def skip(s):
-        return s, jnp.float32(jnp.nan), jnp.float32(jnp.nan)
-
-    state, loss, q_mean = jax.lax.cond(learn_now, learn, skip, state)
-    log = log.replace(loss=loss, q_mean=q_mean)
+    state, loss, q_mean = jax.lax.cond(
+        learn_now,
+        lambda s: _learn(plan, s, key_learn, t),
+        lambda s: (s, jnp.float32(jnp.nan), jnp.float32(jnp.nan)),
+        state,
+    )
 
     if c.target_network:
 
@@ -412,6 +400,53 @@ def iteration(plan: Plan, state: RunnerState, t: jax.Array) -> tuple[RunnerState
             return s.replace(target_params=target)
 
         state = jax.lax.cond((t + 1) % plan.target_every == 0, update_target, lambda s: s, state)
+    return state, loss, q_mean
+
+
+def act(plan: Plan, state: RunnerState, t: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The actions ``[E]`` of one seed in step ``t`` and the ε (float32) they were chosen with."""
+    c = plan.config
+    key = jax.random.fold_in(_seed_key(plan, state.seed, _STREAM_STEP), t)
+    key_act, _, _ = jax.random.split(key, 3)  # iteration's (act, env, learn) split
+    eps = epsilon(c, state.hyper, t, state.episodes_done)
+    q = plan.network.apply(state.params, state.obs)
+    return select_actions(c, state.hyper, key_act, q, eps), jnp.asarray(eps, jnp.float32)
+
+
+def iteration(plan: Plan, state: RunnerState, t: jax.Array) -> tuple[RunnerState, StepLog]:
+    """One vector-environment step of one seed (``act``, the environments, ``observe``);
+    ``t`` is unbatched."""
+    c = plan.config
+    env = plan.env
+    key = jax.random.fold_in(_seed_key(plan, state.seed, _STREAM_STEP), t)
+    _, key_env, _ = jax.random.split(key, 3)  # the act and learn keys: act's and observe's
+    action, eps = act(plan, state, t)
+    next_obs, env_state, reward, terminated, truncated, info = jax.vmap(
+        env.step, in_axes=(0, 0, 0, None)
+    )(jax.random.split(key_env, c.num_envs), state.env_state, action, state.env_params)
+    terminated = jnp.asarray(terminated, bool)
+    truncated = jnp.asarray(truncated, bool) & ~terminated
+    episode_return = state.episode_return + reward
+    episode_length = state.episode_length + 1
+    state, loss, q_mean = observe(
+        plan,
+        state.replace(env_state=env_state),
+        t,
+        action,
+        next_obs,
+        info["final_observation"],
+        reward,
+        terminated,
+        truncated,
+    )
+    log = StepLog(
+        done=terminated | truncated,
+        episode_return=episode_return,
+        episode_length=episode_length,
+        loss=loss,
+        q_mean=q_mean,
+        epsilon=eps,
+    )
 
     if plan.eval_every:
 

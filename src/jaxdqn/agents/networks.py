@@ -2,11 +2,51 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import math
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import flax.linen as nn
 import jax
 import jax.numpy as jnp
+
+if TYPE_CHECKING:
+    from jaxdqn.config import DQNConfig
+
+#: ``DQNConfig.net_init``: how weights and biases are drawn.
+#:
+#: - ``"torch"``: PyTorch's ``nn.Linear`` / ``nn.Conv2d`` default, which Stable-Baselines3's DQN
+#:   keeps: weights and biases uniform in ``±1/√fan_in`` (``kaiming_uniform(a=√5)``).
+#: - ``"lecun"``: flax's default: weights LeCun-normal (truncated, variance ``1/fan_in``),
+#:   biases zero.
+#: - ``"glorot"``: Keras's default (the Acrobot paper's Keras-RL): Glorot-uniform weights,
+#:   zero biases.
+INITS: tuple[str, ...] = ("torch", "lecun", "glorot")
+
+
+def _uniform(bound: float) -> Callable:
+    def init(key: jax.Array, shape: Sequence[int], dtype: Any = jnp.float32) -> jax.Array:
+        return jax.random.uniform(key, shape, dtype, -bound, bound)
+
+    return init
+
+
+def _initializers(init: str, fan_in: int) -> dict[str, Callable]:
+    """``kernel_init`` and ``bias_init`` of one layer whose inputs number ``fan_in``."""
+    if init == "torch":
+        # variance_scaling(1/3, fan_in, uniform) draws from ±sqrt(3 · (1/3) / fan_in).
+        return {
+            "kernel_init": nn.initializers.variance_scaling(1 / 3, "fan_in", "uniform"),
+            "bias_init": _uniform(1 / math.sqrt(fan_in)),
+        }
+    if init == "lecun":
+        return {"kernel_init": nn.initializers.lecun_normal(), "bias_init": nn.initializers.zeros}
+    if init == "glorot":
+        return {
+            "kernel_init": nn.initializers.glorot_uniform(),
+            "bias_init": nn.initializers.zeros,
+        }
+    raise ValueError(f"init={init!r} is not an initialisation; valid: {', '.join(INITS)}")
 
 
 class QNetwork(nn.Module):
@@ -15,6 +55,7 @@ class QNetwork(nn.Module):
     Rank-3 observations (``H, W, C``) are images: ``uint8`` pixels are scaled to [0, 1] and
     pass through ``cnn_channels`` 3×3 stride-2 convolutions before the MLP. ``dueling``
     splits the last layer into a state value and mean-centred advantages (Wang et al., 2016).
+    ``net_init``: one of ``INITS``.
     """
 
     num_actions: int
@@ -22,6 +63,7 @@ class QNetwork(nn.Module):
     cnn_channels: Sequence[int] = (16, 32)
     dueling: bool = False
     image: bool = False
+    net_init: str = "torch"
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
@@ -32,12 +74,32 @@ class QNetwork(nn.Module):
             batch_shape = x.shape[:-3]
             x = x.reshape((-1, *x.shape[-3:]))
             for channels in self.cnn_channels:
-                x = nn.relu(nn.Conv(channels, (3, 3), strides=(2, 2), padding="SAME")(x))
+                conv = nn.Conv(
+                    channels,
+                    (3, 3),
+                    strides=(2, 2),
+                    padding="SAME",
+                    **_initializers(self.net_init, 9 * x.shape[-1]),
+                )
+                x = nn.relu(conv(x))
             x = x.reshape((*batch_shape, -1))
         for width in self.net_arch:
-            x = nn.relu(nn.Dense(width)(x))
+            x = nn.relu(nn.Dense(width, **_initializers(self.net_init, x.shape[-1]))(x))
+        head = _initializers(self.net_init, x.shape[-1])
         if not self.dueling:
-            return nn.Dense(self.num_actions)(x)
-        value = nn.Dense(1)(x)
-        advantage = nn.Dense(self.num_actions)(x)
+            return nn.Dense(self.num_actions, **head)(x)
+        value = nn.Dense(1, **head)(x)
+        advantage = nn.Dense(self.num_actions, **head)(x)
         return value + advantage - advantage.mean(axis=-1, keepdims=True)
+
+
+def q_network(config: DQNConfig, num_actions: int, image: bool) -> QNetwork:
+    """The Q-network ``config`` describes, for ``num_actions`` actions."""
+    return QNetwork(
+        num_actions=num_actions,
+        net_arch=config.net_arch,
+        cnn_channels=config.cnn_channels,
+        dueling=config.dueling,
+        image=image,
+        net_init=config.net_init,
+    )
