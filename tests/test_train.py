@@ -48,7 +48,7 @@ def q_error(config: jaxdqn.DQNConfig, env, seeds=2, values_only=False) -> np.nda
         (Chain(), {"double_dqn": True, "dueling": True}, 0.02),
         (Chain(), {"loss": "mse", "exploration": "boltzmann", "temperature": 0.5}, 0.02),
         (Chain(), {"exploration": "episode_decay", "epsilon_decay": 0.99}, 0.02),
-        (Chain(), {"replay": False, "target_network": False, "learning_rate": 3e-3}, 0.05),
+        (Chain(), {"replay": False, "target_network": False}, 0.05),
         # Truncation is not termination: Q*(0) = 1/(1-γ) = 10 only when targets bootstrap
         # from the final observation of each time-limited episode (as termination, ≤ 4.1).
         (Treadmill(), {}, 0.1),

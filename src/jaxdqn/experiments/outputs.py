@@ -58,10 +58,18 @@ class Outputs:
         return self.write_bytes(name, buffer.getvalue())
 
     def save_gif(self, frames: Sequence[np.ndarray] | np.ndarray, name: str, fps: int = 10) -> Path:
-        """uint8 RGB frames ``[T, H, W, 3]`` as an animated GIF."""
+        """uint8 RGB frames ``[T, H, W, 3]`` as an animated GIF, with a time bar.
+
+        The bar along the bottom edge (two pixel rows, ``(t + 1) / T`` of the width, grey)
+        shows how far the episode has run. It also keeps consecutive frames distinct: Pillow
+        merges identical frames (an agent that holds still) into one.
+        """
         from PIL import Image
 
-        images = [Image.fromarray(np.asarray(f, np.uint8)) for f in frames]
+        frames = [np.array(f, np.uint8) for f in frames]
+        for t, frame in enumerate(frames):
+            frame[-2:, : max(1, round(frame.shape[1] * (t + 1) / len(frames)))] = 128
+        images = [Image.fromarray(f) for f in frames]
         if not images:
             raise ValueError(f"{name}: no frames")
         buffer = io.BytesIO()
