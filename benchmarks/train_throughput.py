@@ -22,7 +22,8 @@ Sections:
    G is chosen).
 3. peers (``--peers``): rejax 0.1.3's DQN on CartPole-v1, in its own virtual environment
    (``benchmarks/.peers-venv``, from ``benchmarks/requirements-peers.txt``: rejax needs
-   gymnax 0.0.9, whose step has no ``truncated``).
+   gymnax 0.0.9, whose step has no ``truncated``). Both buffers are capped at the run length
+   (``--peers-full-buffer``: rejax keeps the setting's size; see ``run_peers``).
 
     python benchmarks/train_throughput.py                   # the default run, ~15 min on 2 shared cores
     python benchmarks/train_throughput.py --quick           # a smoke run, about a minute
@@ -321,11 +322,15 @@ REJAX_SCRIPT = textwrap.dedent(
 
     out = {"versions": {p: metadata.version(p) for p in ("rejax", "gymnax", "jax", "flax")},
            "devices": [str(d) for d in jax.devices()], "rows": []}
+    cap_buffer = json.loads(sys.argv[4])
     for seeds, steps in zip(seeds_list, steps_list):
+        row_settings = dict(settings)
+        if cap_buffer:  # jaxdqn's rule: a buffer larger than the run only costs memory
+            row_settings["buffer_size"] = min(settings["buffer_size"], steps)
         # No evaluation inside the run.
         algo = DQN.create(
             env="CartPole-v1", total_timesteps=steps, eval_freq=steps,
-            skip_initial_evaluation=True, **settings,
+            skip_initial_evaluation=True, **row_settings,
         )
         algo = algo.replace(eval_callback=lambda algo, ts, rng: jnp.zeros(()))
         devices = jax.devices()[: max(1, min(len(jax.devices()), seeds))]
@@ -347,6 +352,7 @@ REJAX_SCRIPT = textwrap.dedent(
             list(pool.map(go, blocks))  # the timed run: compiled, the whole train call
             elapsed, cpu_s = time.perf_counter() - start, cpu() - cpu_start
         out["rows"].append({"seeds": seeds, "steps_per_seed": steps, "devices": len(devices),
+                            "buffer_size": row_settings["buffer_size"],
                             "padded_seeds": per * len(devices), "first_call_s": first_s,
                             "elapsed_s": elapsed, "steps_per_s": seeds * steps / elapsed,
                             "steps_per_cpu_s": seeds * steps / cpu_s})
@@ -435,8 +441,17 @@ def ensure_peers_venv(timeout_s: int) -> Path:
 
 
 def run_peers(
-    seeds_list: list[int], steps_list: list[int], settings: dict[str, Any], timeout_s: int
+    seeds_list: list[int],
+    steps_list: list[int],
+    settings: dict[str, Any],
+    timeout_s: int,
+    cap_buffer: bool = True,
 ) -> dict[str, Any] | None:
+    """rejax's rows, in its own venv. ``cap_buffer``: rejax's buffer capped at the run length,
+    as jaxdqn caps its own. It matters to rejax alone: its sampler (``jax.random.choice``
+    without replacement, weighted over the whole buffer) costs in proportion to the buffer's
+    capacity, jaxdqn's in proportion to the batch. Uncapped, rejax pays in a short row what it
+    pays per step in a long run with that buffer."""
     try:
         python = ensure_peers_venv(timeout_s)
     except (subprocess.SubprocessError, OSError) as error:
@@ -451,6 +466,7 @@ def run_peers(
             json.dumps(seeds_list),
             json.dumps(steps_list),
             json.dumps(settings),
+            json.dumps(cap_buffer),
         ],
         capture_output=True,
         text=True,
@@ -488,6 +504,11 @@ def main(argv: list[str] | None = None) -> int:
         help="which hyperparameters both sides use (see PEER_SETTINGS)",
     )
     parser.add_argument("--peers-timeout", type=int, default=900, help="seconds")
+    parser.add_argument(
+        "--peers-full-buffer",
+        action="store_true",
+        help="rejax keeps the setting's buffer_size (default: capped at the run length, as jaxdqn)",
+    )
     parser.add_argument("--quick", action="store_true", help="smoke run: tiny everything")
     parser.add_argument("--json", help="write the numbers to this file")
     args = parser.parse_args(argv)
@@ -569,7 +590,13 @@ def main(argv: list[str] | None = None) -> int:
             print(f"\n## 3. peers: rejax DQN on CartPole-v1, setting {name!r}")
             print(f"rejax: {sides['rejax']}\njaxdqn: {sides['jaxdqn']}")
             steps_list = [peer_steps(name, s) for s in args.peers_seeds]
-            result = run_peers(args.peers_seeds, steps_list, sides["rejax"], args.peers_timeout)
+            result = run_peers(
+                args.peers_seeds,
+                steps_list,
+                sides["rejax"],
+                args.peers_timeout,
+                cap_buffer=not args.peers_full_buffer,
+            )
             if result is None:
                 continue
             peers[name] = result
@@ -602,7 +629,9 @@ def main(argv: list[str] | None = None) -> int:
                 "rejax: one jit of vmap(DQN.train) per device (its seeds split evenly over the "
                 "devices, no padding), timed over the whole second call (compiled, its "
                 "fill_buffer phase included); jaxdqn: rates after the first chunk "
-                "(compile and learning_starts excluded)."
+                "(compile and learning_starts excluded). rejax's buffer_size per row: "
+                + ", ".join(f"{p['buffer_size']:,}" for p in result["rows"])
+                + (" (the setting's)" if args.peers_full_buffer else " (capped at the run length)")
             )
 
     print(f"\npeak RSS {_common.peak_rss_mib():.0f} MiB; {_common.load_now()}")
