@@ -66,8 +66,9 @@ class DQNConfig:
         observations (rank-3 observations, ``uint8`` scaled to [0, 1]) before ``net_arch``.
       net_init: how weights and biases are drawn (``agents.networks.INITS``): "torch" (SB3's:
         PyTorch's default, weights and biases uniform in ±1/√fan_in), "lecun" (flax's) or
-        "glorot" (Keras's). Measured on Tank-v0 at 100k steps with SB3's defaults, 32 seeds:
-        median greedy score 693 with "torch", 199 with "lecun" (64 seeds).
+        "glorot" (Keras's). Measured on Tank-v0 at 100k steps with SB3's defaults, 64 seeds
+        (the tank notebook): median greedy score 694 with "torch", 199 with "lecun"; SB3
+        itself scored 980, 689 and 491 on 3 seeds.
 
     Exploration:
       exploration: "linear" (SB3's schedule: ε from ``exploration_initial_eps`` to
