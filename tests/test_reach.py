@@ -14,7 +14,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import example, given, settings
 from hypothesis import strategies as st
 
 from jaxdqn.envs import make
@@ -183,13 +183,16 @@ def test_grid_angles_and_defaults(vec, vec3):
 def _check_consistent(variant: Variant, obs: jax.Array, state: ReachState, params) -> None:
     """End point, target and observation agree with forward_kinematics."""
     n = variant.env.num_joints
+    reach = float(np.sum(params.link_lengths))
+    # Positions are float32 sums of link vectors: a few ulp of the reach (hypothesis found
+    # 2.3e-6 at a reach of 5, about 5 ulp).
+    position_atol = 2e-6 * max(1.0, reach)
     angles = 2 * np.pi * np.asarray(state.joints) / RESOLUTION
     arm = fk(angles, params.link_lengths)
     assert arm.shape == (n + 1, 2)
-    np.testing.assert_allclose(state.end_point, arm[-1], atol=2e-6)
+    np.testing.assert_allclose(state.end_point, arm[-1], atol=position_atol)
     target_arm = fk(2 * np.pi * np.asarray(state.target_joints) / RESOLUTION, params.link_lengths)
-    np.testing.assert_allclose(state.target, target_arm[-1], atol=2e-6)
-    reach = float(np.sum(params.link_lengths))
+    np.testing.assert_allclose(state.target, target_arm[-1], atol=position_atol)
     obs = np.asarray(obs)
     assert obs.shape == (2 * n + 4,) and obs.dtype == np.float32
     np.testing.assert_allclose(obs[:n], np.cos(angles), atol=1e-6)
@@ -368,6 +371,7 @@ link_pairs = st.lists(st.floats(0.0625, 4.0, width=32), min_size=2, max_size=2)
 
 @settings(max_examples=40, deadline=None)
 @given(joints=joint_lists, target_joints=joint_lists, lengths=link_pairs)
+@example(joints=[0, 0], target_joints=[58, 61], lengths=[1.0, 4.0])  # 5 ulp at reach 5
 def test_vector_observation_inside_space(vec, joints, target_joints, lengths):
     params = vec.with_params(link_lengths=np.asarray(lengths, np.float32))
     state = make_state(params, joints, target_joints=target_joints)
