@@ -170,6 +170,15 @@ def test_render_is_an_rgb_frame(reacher, reacher_steps):
     assert len(np.unique(np.asarray(frame).reshape(-1, 3), axis=0)) > 3  # not blank
 
 
+def test_a_state_without_a_pipeline_draws_no_frames_and_says_so(reacher, reacher_steps):
+    env, params = reacher
+    _, state, _, _, _ = reacher_steps
+    one = jax.tree.map(lambda x: x[0], state)
+    bodiless = one.replace(brax_state=one.brax_state.replace(pipeline_state=None))
+    with pytest.raises(TypeError, match="draws no frames"):
+        env.render(bodiless, params)
+
+
 # ----------------------------------------------------------------- training
 
 

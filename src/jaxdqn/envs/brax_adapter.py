@@ -51,7 +51,8 @@ wraps a *raw* Brax environment (``brax.envs.get_environment(name, backend=...)``
   in pure JAX: the bodies of ``pipeline_state.x.pos`` as dots and every body-to-parent link
   as a segment, ``uint8 [render_size, render_size, 3]``. With ``view_radius=None`` the view
   follows the bodies (centred on their mean, scaled to fit); a number fixes it around the
-  origin.
+  origin. Every Brax pipeline has ``x``; a Brax env that runs none (``pipeline_state`` is
+  ``None``) draws no frames and says so with a ``TypeError``, as ``Environment.render`` does.
 - **Default backend: ``"spring"``.** Measured on the 2-core CPU at batch 64 on reacher:
   spring ~84k steps/s, positional 33k, mjx 23k, generalized 10k; a jitted reset + step
   compiled in 7 s with spring and 17 s with mjx (same loaded machine, one run each). DQN on CPU is paid in environment steps and
@@ -412,15 +413,24 @@ class BraxDiscrete(Environment[BraxEnvState, BraxParams]):
 
     # ----------------------------------------------------------------- rendering
 
+    def drawn_pipeline(self, state: BraxEnvState) -> Any:
+        """The pipeline state ``render`` draws from; ``TypeError`` when there is none."""
+        pipeline_state = state.brax_state.pipeline_state
+        # Every Brax pipeline (spring, positional, generalized, mjx) keeps link transforms in
+        # ``x``; only an env that runs no Brax pipeline has no bodies to draw.
+        if pipeline_state is None or not hasattr(pipeline_state, "x"):
+            raise TypeError(
+                f"{self.name} draws no frames: its Brax state has no pipeline state with link "
+                f"positions (state.pipeline_state is {type(pipeline_state).__name__})"
+            )
+        return pipeline_state
+
     def drawing(
         self, state: BraxEnvState
     ) -> tuple[jax.Array, list[tuple[jax.Array, float, tuple[int, int, int]]]]:
         """What ``render`` draws, in world coordinates of the render plane: segments
         [S, 2, 2] and dots (points [P, 2], radius in pixels at 128 px, colour)."""
-        pipeline_state = state.brax_state.pipeline_state
-        if pipeline_state is None or not hasattr(pipeline_state, "x"):
-            raise NotImplementedError(f"{self.name}: render needs a pipeline state with x.pos")
-        bodies = pipeline_state.x.pos[:, self.render_axes]
+        bodies = self.drawn_pipeline(state).x.pos[:, self.render_axes]
         segments = (
             jnp.stack([bodies[jnp.asarray(link)] for link in self._links])
             if self._links
@@ -486,7 +496,7 @@ class BraxReacher(BraxDiscrete):
         )
 
     def drawing(self, state):
-        pipeline_state = state.brax_state.pipeline_state
+        pipeline_state = self.drawn_pipeline(state)
         base, elbow, target = pipeline_state.x.pos[:, :2]
         tip = reacher_fingertip(pipeline_state)[:2]
         segments = jnp.stack([jnp.stack([base, elbow]), jnp.stack([elbow, tip])])
