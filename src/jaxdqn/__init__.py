@@ -5,6 +5,10 @@ from jaxdqn.devices import configure_cpu_devices, device_status
 
 configure_cpu_devices()
 
+from jaxdqn.prng import unroll_threefry_on_cpu
+
+unroll_threefry_on_cpu()  # the same random bits, without the CPU's rolled loop (prng.py)
+
 # ruff: noqa: E402
 
 from jaxdqn.agents.tabular import QLearningConfig, TabularResult, greedy_success, train_tabular

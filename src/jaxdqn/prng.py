@@ -1,0 +1,65 @@
+"""JAX's default PRNG (threefry) on the CPU with its rounds unrolled: the same bits, faster.
+
+JAX lowers the threefry2x32 hash (20 rounds) to a ``fori_loop`` of five iterations on the
+CPU, to keep compilation short, and unrolls it everywhere else. A training step draws a few
+dozen numbers at a time, so the loop's own cost dominates: each draw is a ``while`` of five
+iterations of separate small kernels, and a DQN iteration makes about a dozen draws
+(action noise, environment keys, replay indices). Unrolled, a draw is one fused kernel.
+
+Measured on the 2-core CPU (``runs``-style ablation, jax 0.10.2, Tank-v0, 64 seeds in groups
+of 8 on one device, one update per step): a whole iteration 2,704 → 2,415 µs; acting,
+stepping and storing alone 198 → 91 µs; ``benchmarks/train_throughput.py`` at 64 seeds, see
+the README. Compilation got shorter too (a one-chunk Tank run, compile included: 9.8–11.5 s
+rolled, 8.3–8.6 s unrolled).
+
+The unrolled lowering is JAX's own (the one it uses on GPUs without the custom kernel): the
+same arithmetic in the same order, so every random number is bit-identical to the rolled one
+(``tests/test_prng.py`` checks both against each other and against the Random123
+known-answer vector). It replaces a lowering rule through JAX's internal registry, so it is
+applied when jaxdqn is imported and only where that registry looks as expected; otherwise
+nothing changes and ``status()`` says why. ``JAXDQN_UNROLLED_THREEFRY=0`` turns it off.
+"""
+
+from __future__ import annotations
+
+import os
+
+_status: dict[str, object] = {"unrolled": False, "reason": "not applied"}
+
+
+def unroll_threefry_on_cpu() -> bool:
+    """Lower threefry2x32 unrolled on the CPU (affects computations lowered from now on).
+
+    Returns whether it took effect; ``status()`` gives the reason when it did not.
+    """
+    if os.environ.get("JAXDQN_UNROLLED_THREEFRY", "1").strip() == "0":
+        _status.update(unrolled=False, reason="JAXDQN_UNROLLED_THREEFRY=0")
+        return False
+    try:
+        from jax._src.random import threefry2x32 as threefry
+        from jax.interpreters import mlir
+
+        rule = threefry._threefry2x32_lowering_rule  # JAX's unrolled (non-CPU) lowering
+        primitive = threefry.threefry2x32_p
+    except (ImportError, AttributeError) as error:
+        _status.update(unrolled=False, reason=f"this JAX has no unrolled rule to use ({error})")
+        return False
+    mlir.register_lowering(primitive, rule, platform="cpu")
+    _status.update(unrolled=True, reason="unrolled lowering registered for the CPU")
+    return True
+
+
+def restore_rolled_threefry() -> None:
+    """Put JAX's own (rolled) CPU lowering back, for computations lowered from now on."""
+    from jax._src.random import threefry2x32 as threefry
+    from jax.interpreters import mlir
+
+    mlir.register_lowering(
+        threefry.threefry2x32_p, threefry._threefry2x32_cpu_lowering_rule, platform="cpu"
+    )
+    _status.update(unrolled=False, reason="restored by restore_rolled_threefry()")
+
+
+def status() -> dict[str, object]:
+    """Whether threefry is unrolled on the CPU, and why (not)."""
+    return dict(_status)
