@@ -569,13 +569,20 @@ class Runner:
             lambda x: jax.ShapeDtypeStruct((x.shape[0] * scale, *x.shape[1:]), x.dtype), shapes
         )
 
-    def run_chunk(self, state: RunnerState, t0: int, length: int) -> tuple[RunnerState, StepLog]:
-        """``length`` steps from step ``t0`` on every device; the old state is donated."""
+    def run_chunk(
+        self, state: RunnerState, t0: int, length: int
+    ) -> tuple[RunnerState, StepLog, jax.Array]:
+        """``length`` steps from step ``t0`` on every device; the old state is donated.
+
+        Returns at once (JAX dispatches asynchronously): the new state, the chunk's logs and
+        a copy of ``state.diverged`` that the next chunk's donation leaves readable.
+        """
         if length not in self._chunks:
             group_run = _group_chunk(self.plan, length)
 
             def run_groups(block, t):
-                return jax.lax.map(lambda g: group_run(g, t), block)
+                block, logs = jax.lax.map(lambda g: group_run(g, t), block)
+                return block, logs, block.diverged
 
             self._chunks[length] = jax.jit(run_groups, donate_argnums=0)
         fn = self._chunks[length]
@@ -589,7 +596,8 @@ class Runner:
         )
         new_state = self.global_array([o[0] for o in outs])
         logs = self.global_array([o[1] for o in outs])
-        return new_state, logs
+        diverged = self.global_array([o[2] for o in outs])
+        return new_state, logs, diverged
 
 
 def to_host(tree: Any) -> Any:
@@ -940,27 +948,40 @@ def _run(
     bar.start_step = t * config.num_envs
     wall_start = time.perf_counter()
     interrupted = False
+    # The host's work on a chunk (its logs, the progress bar, the checkpoint) overlaps the
+    # device's work on the next: that chunk is dispatched first. Its state donates the
+    # current one, so a checkpoint copies the current state to the host before.
+    pending = None
+    if t < iterations:
+        pending = (t, *runner.run_chunk(state, t, min(length, iterations - t)))
     try:
-        while t < iterations:
-            steps = min(length, iterations - t)
-            state, logs = runner.run_chunk(state, t, steps)
+        while pending is not None:
+            t0, state, logs, diverged_now = pending
+            steps = min(length, iterations - t0)
+            host_state = None
             try:
-                host_logs = to_host(logs)
+                if checkpoint_dir is not None:
+                    # Under jax.distributed every process gathers (a collective) and
+                    # process 0 writes: the checkpoint directory must be shared.
+                    host_state = to_host(state)
+                t = t0 + steps
+                pending = None
+                if t < iterations:
+                    pending = (t, *runner.run_chunk(state, t, min(length, iterations - t)))
+                host_logs, diverged = to_host((logs, diverged_now))
             except KeyboardInterrupt:
                 interrupted = True
-                host_logs = to_host(logs)
-            history.add(_logs_to_seeds(host_logs, num_seeds), t)
-            t += steps
-            diverged = np.asarray(to_host(state.diverged)).reshape(-1)[:num_seeds]
-            bar.update(t * config.num_envs, history.recent_return(), int(diverged.sum()))
-            if checkpoint_dir is not None:
-                # Under jax.distributed every process gathers (a collective) and process 0
-                # writes: the checkpoint directory must be shared by the processes.
-                host_state = to_host(state)
-                if jax.process_index() == 0:
-                    ckpt.save(
-                        checkpoint_dir, host_state, t, history.state(), config, env_id, seed_values
-                    )
+                if checkpoint_dir is not None and host_state is None:
+                    host_state = to_host(state)
+                host_logs, diverged = to_host((logs, diverged_now))
+                t = t0 + steps
+            history.add(_logs_to_seeds(host_logs, num_seeds), t0)
+            num_diverged = int(np.asarray(diverged).reshape(-1)[:num_seeds].sum())
+            bar.update(t * config.num_envs, history.recent_return(), num_diverged)
+            if host_state is not None and jax.process_index() == 0:
+                ckpt.save(
+                    checkpoint_dir, host_state, t, history.state(), config, env_id, seed_values
+                )
             if interrupted:
                 raise KeyboardInterrupt
             if callback is not None:
