@@ -223,3 +223,39 @@ def test_lunar_lander_sub_envs_are_seeded_by_seed_and_copy():
         second.close()
     np.testing.assert_array_equal(obs_a[1:], obs_b)
     assert not np.array_equal(obs_a[0], obs_a[1])
+
+
+def test_host_trainer_equals_jax_trainer_on_a_deterministic_env():
+    """A Maze-v0 with a fixed start and goal has no randomness of its own, so both trainers
+    see the same environment: jaxdqn's pure-JAX step in ``jaxdqn.train``, and its Gymnasium
+    adapter stepped on the host. Every other random number (initialisation, acting, replay)
+    comes from the same keys, and a 6-step limit in a small maze gives both terminations
+    (the goal) and truncations (through both trainers' final-observation paths). Same
+    config, same seeds: the same run, bit for bit — the loops differ only in where the
+    environment steps."""
+    layout = "#####\n#S..#\n#.#G#\n#####"
+    options = {"layout": layout, "max_steps_in_episode": 6}
+    config = jaxdqn.DQNConfig(
+        total_timesteps=600,
+        learning_starts=100,
+        train_freq=2,
+        target_update_interval=150,
+        exploration_fraction=0.5,
+        learning_rate=1e-3,
+        seed_group_size=2,
+    )
+    on_device = jaxdqn.train(
+        config, jaxdqn.make("Maze-v0", **options), seeds=[3, 4], progress=False
+    )
+    on_host = jaxdqn.train(
+        config, ("gymnasium:jaxdqn/Maze-v0", options), seeds=[3, 4], progress=False
+    )
+    lengths = on_device.episode_lengths[on_device.episode_lengths > 0]
+    assert (lengths == 6).any() and (lengths < 6).any()  # truncations and terminations
+    np.testing.assert_array_equal(on_host.episode_lengths, on_device.episode_lengths)
+    np.testing.assert_array_equal(on_host.episode_returns, on_device.episode_returns)
+    np.testing.assert_array_equal(on_host.loss, on_device.loss)
+    for a, b in zip(
+        jax.tree.leaves(on_host.params), jax.tree.leaves(on_device.params), strict=True
+    ):
+        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
