@@ -45,6 +45,7 @@ def machine_info(extra_packages: tuple[str, ...] = ()) -> dict[str, Any]:
         "jax_backend": jax.default_backend(),
         "jax_devices": [str(d) for d in jax.devices()],
         "jaxdqn_devices": jaxdqn.device_status()["reason"],
+        "threefry_on_cpu": jaxdqn.prng.status()["reason"],
         # Other processes share the cores: the load average says how much.
         "load_average_at_start": load,
         "versions": {p: version(p) for p in (*PACKAGES, *extra_packages)},
@@ -64,6 +65,7 @@ def print_header(title: str, info: dict[str, Any]) -> None:
     )
     print(f"jax backend {info['jax_backend']}, devices: {', '.join(info['jax_devices'])}")
     print(f"jaxdqn devices: {info['jaxdqn_devices']}")
+    print(f"threefry on the CPU: {info['threefry_on_cpu']}")
     if info["load_average_at_start"] is not None:
         load = ", ".join(f"{x:.2f}" for x in info["load_average_at_start"])
         print(f"load average at start (1, 5, 15 min): {load}")

@@ -23,7 +23,8 @@ Sections:
 3. peers (``--peers``): rejax 0.1.3's DQN on CartPole-v1, in its own virtual environment
    (``benchmarks/.peers-venv``, from ``benchmarks/requirements-peers.txt``: rejax needs
    gymnax 0.0.9, whose step has no ``truncated``). Both buffers are capped at the run length
-   (``--peers-full-buffer``: rejax keeps the setting's size; see ``run_peers``).
+   (``--peers-full-buffer``: rejax keeps the setting's size; ``--peers-unrolled-threefry``:
+   rejax gets jaxdqn's PRNG lowering too; see ``run_peers``).
 
     python benchmarks/train_throughput.py                   # the default run, ~15 min on 2 shared cores
     python benchmarks/train_throughput.py --quick           # a smoke run, about a minute
@@ -317,10 +318,17 @@ REJAX_SCRIPT = textwrap.dedent(
     settings = json.loads(sys.argv[3])  # DQN.create keyword arguments (without the budget)
     import jax, jax.numpy as jnp
     jax.config.update("jax_num_cpu_devices", len(os.sched_getaffinity(0)))
+    if json.loads(sys.argv[5]):  # the lowering jaxdqn.prng registers, for rejax too
+        from jax._src.random import threefry2x32 as threefry
+        from jax.interpreters import mlir
+        mlir.register_lowering(
+            threefry.threefry2x32_p, threefry._threefry2x32_lowering_rule, platform="cpu"
+        )
     from importlib import metadata
     from rejax import DQN
 
     out = {"versions": {p: metadata.version(p) for p in ("rejax", "gymnax", "jax", "flax")},
+           "unrolled_threefry": json.loads(sys.argv[5]),
            "devices": [str(d) for d in jax.devices()], "rows": []}
     cap_buffer = json.loads(sys.argv[4])
     for seeds, steps in zip(seeds_list, steps_list):
@@ -446,12 +454,15 @@ def run_peers(
     settings: dict[str, Any],
     timeout_s: int,
     cap_buffer: bool = True,
+    unrolled_threefry: bool = False,
 ) -> dict[str, Any] | None:
     """rejax's rows, in its own venv. ``cap_buffer``: rejax's buffer capped at the run length,
     as jaxdqn caps its own. It matters to rejax alone: its sampler (``jax.random.choice``
     without replacement, weighted over the whole buffer) costs in proportion to the buffer's
     capacity, jaxdqn's in proportion to the batch. Uncapped, rejax pays in a short row what it
-    pays per step in a long run with that buffer."""
+    pays per step in a long run with that buffer. ``unrolled_threefry``: rejax's process gets
+    the CPU lowering of the PRNG hash that ``jaxdqn.prng`` gives jaxdqn (rejax as shipped:
+    off)."""
     try:
         python = ensure_peers_venv(timeout_s)
     except (subprocess.SubprocessError, OSError) as error:
@@ -467,6 +478,7 @@ def run_peers(
             json.dumps(steps_list),
             json.dumps(settings),
             json.dumps(cap_buffer),
+            json.dumps(unrolled_threefry),
         ],
         capture_output=True,
         text=True,
@@ -508,6 +520,11 @@ def main(argv: list[str] | None = None) -> int:
         "--peers-full-buffer",
         action="store_true",
         help="rejax keeps the setting's buffer_size (default: capped at the run length, as jaxdqn)",
+    )
+    parser.add_argument(
+        "--peers-unrolled-threefry",
+        action="store_true",
+        help="rejax also gets jaxdqn's unrolled threefry lowering (default: rejax as shipped)",
     )
     parser.add_argument("--quick", action="store_true", help="smoke run: tiny everything")
     parser.add_argument("--json", help="write the numbers to this file")
@@ -596,11 +613,15 @@ def main(argv: list[str] | None = None) -> int:
                 sides["rejax"],
                 args.peers_timeout,
                 cap_buffer=not args.peers_full_buffer,
+                unrolled_threefry=args.peers_unrolled_threefry,
             )
             if result is None:
                 continue
             peers[name] = result
-            print(f"rejax venv: {result['versions']}, devices {result['devices']}")
+            print(
+                f"rejax venv: {result['versions']}, devices {result['devices']}, threefry "
+                + ("unrolled (jaxdqn's lowering)" if result["unrolled_threefry"] else "as shipped")
+            )
             print(
                 f"{'seeds':>5} {'rejax st/s':>10} {'jaxdqn st/s':>11} {'jaxdqn/rejax':>12} "
                 f"{'rejax st/CPU-s':>14} {'jaxdqn st/CPU-s':>15} {'per CPU-s':>9}"

@@ -6,13 +6,13 @@ dozen numbers at a time, so the loop's own cost dominates: each draw is a ``whil
 iterations of separate small kernels, and a DQN iteration makes about a dozen draws
 (action noise, environment keys, replay indices). Unrolled, a draw is one fused kernel.
 
-Measured on the 2-core CPU (``runs``-style ablation, jax 0.10.2, Tank-v0, 64 seeds in groups
-of 8 on one device, one update per step): a whole iteration 2,704 → 2,415 µs; acting,
-stepping and storing alone 198 → 91 µs; ``benchmarks/train_throughput.py`` at 64 seeds, see
-the README. Compilation got shorter too (a one-chunk Tank run, compile included: 9.8–11.5 s
-rolled, 8.3–8.6 s unrolled).
+Measured on the 2-core CPU (jax 0.10.2, Tank-v0, 64 seeds in groups of 8 on one device, one
+update per step, a profile of the jitted chunk): a whole iteration 2,704 → 2,415 µs; acting,
+stepping and storing alone 198 → 91 µs. ``benchmarks/train_throughput.py`` with and without
+``JAXDQN_UNROLLED_THREEFRY=0``: see the README's *Training throughput*. Compilation got
+shorter too (a one-chunk Tank run, compile included: 9.8–11.5 s rolled, 8.3–8.6 s unrolled).
 
-The unrolled lowering is JAX's own (the one it uses on GPUs without the custom kernel): the
+The unrolled lowering is JAX's own (its default on every platform but the CPU): the
 same arithmetic in the same order, so every random number is bit-identical to the rolled one
 (``tests/test_prng.py`` checks both against each other and against the Random123
 known-answer vector). It replaces a lowering rule through JAX's internal registry, so it is
