@@ -94,3 +94,11 @@ def test_finished_sub_runs_are_kept(experiment):
     assert all((out / "runs" / run / "manifest.json").exists() for run in runs)
     if name == "reach-er-tn":
         assert len(runs) == 8
+
+
+def test_summary_config_line_names_changes_and_the_initialisation():
+    from jaxdqn import DQNConfig
+    from jaxdqn.experiments.rollout import config_changes
+
+    assert config_changes(DQNConfig()) == "net_init=torch"
+    assert config_changes(DQNConfig(gamma=0.9, net_init="lecun")) == "gamma=0.9, net_init=lecun"

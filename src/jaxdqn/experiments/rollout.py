@@ -235,11 +235,19 @@ def plot_seed_curves(ax, x: np.ndarray, curves: dict[str, np.ndarray], **labels:
         plots.plot_curves(ax, x, curves, **labels)
 
 
+#: Named in every summary's config line, default or not: defaults that have changed (``net_init``
+#: was "lecun" until 2026-12-13), so that a summary says what trained it on its own.
+ALWAYS_NAMED = ("net_init",)
+
+
 def config_changes(config: DQNConfig) -> str:
-    """The fields of ``config`` that differ from ``DQNConfig()``, as ``"name=value, ..."``."""
+    """The fields of ``config`` that differ from ``DQNConfig()``, then ``ALWAYS_NAMED``, as
+    ``"name=value, ..."``."""
     default = DQNConfig().to_dict()
-    changed = {k: v for k, v in config.to_dict().items() if v != default[k]}
-    return ", ".join(f"{k}={v}" for k, v in changed.items()) or "DQNConfig() defaults"
+    values = config.to_dict()
+    changed = {k: v for k, v in values.items() if v != default[k] and k not in ALWAYS_NAMED}
+    changed.update({k: values[k] for k in ALWAYS_NAMED})
+    return ", ".join(f"{k}={v}" for k, v in changed.items())
 
 
 def format_ci(summary: dict, key: str = "mean", digits: int = 1) -> str:
