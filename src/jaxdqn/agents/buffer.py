@@ -18,10 +18,11 @@ copies:
 Why not flashbax: its flat buffer pairs consecutive timesteps and has no place for the
 final observation of a truncated episode, so it must either treat truncation as termination
 (wrong targets) or store ``next_obs`` beside ``obs`` (twice the memory for images).
-Measured (``benchmarks/buffer_throughput.py``, 64 seeds, add + sample per iteration):
-flashbax is ~10% faster on vector observations and 0–24% on images; this buffer needs half
-the memory of a truncation-correct flashbax buffer for images. The extra cost is the second
-gather (next row *and* final-observation ring, then a select).
+Measured (``benchmarks/buffer_throughput.py``, 64 seeds, add + sample per iteration, 2026-12-13):
+the truncation-correct flashbax layouts are 26–36% faster on vector observations (118 against
+75–88 µs) and 6–26% on images; this buffer needs half their memory for images. The extra cost
+is the second gather (next row *and* final-observation ring, then a select). It is ~5% of a
+64-seed training iteration, so the fastest flashbax layout would save ~2% of a run.
 
 Writes of the ring rows use the trainer's unbatched step counter as the index (a
 ``dynamic_update_slice``, not a scatter); only the final-observation ring has per-copy
