@@ -165,11 +165,13 @@ def test_interrupt_then_resume_equals_uninterrupted(batch16, tmp_path):
         )
 
 
-def test_diverging_seed_is_flagged_and_others_unchanged():
+def test_diverging_seed_is_flagged_and_others_unchanged(capsys):
     config = DET.replace(seed_group_size=2)
     points = jaxdqn.sweep(
-        config, Chain(), seeds=[3, 4], grid={"learning_rate": [1e-3, 1e30]}, progress=False
+        config, Chain(), seeds=[3, 4], grid={"learning_rate": [1e-3, 1e30]}, progress=True
     )
+    last_line = capsys.readouterr().err.strip().splitlines()[-1]
+    assert last_line.endswith("| diverged: 2"), last_line  # the progress bar says it too
     (good_setting, good), (bad_setting, bad) = points
     assert good_setting == {"learning_rate": 1e-3} and bad_setting == {"learning_rate": 1e30}
     assert bad.diverged.all() and (bad.diverged_step > 0).all()
