@@ -329,6 +329,7 @@ REJAX_SCRIPT = textwrap.dedent(
 
     out = {"versions": {p: metadata.version(p) for p in ("rejax", "gymnax", "jax", "flax")},
            "unrolled_threefry": json.loads(sys.argv[5]),
+           "xla_flags": os.environ.get("XLA_FLAGS", ""),
            "devices": [str(d) for d in jax.devices()], "rows": []}
     cap_buffer = json.loads(sys.argv[4])
     for seeds, steps in zip(seeds_list, steps_list):
@@ -468,7 +469,12 @@ def run_peers(
     except (subprocess.SubprocessError, OSError) as error:
         print(f"peers skipped: could not build {PEERS_VENV}: {error}")
         return None
+    # rejax gets the XLA CPU setting jaxdqn runs under (one device per core, each without
+    # intra-op Eigen threads: see jaxdqn.devices); this process's own device-count flag is
+    # not passed on, the script sets jax_num_cpu_devices itself.
     env = {k: v for k, v in os.environ.items() if k != "XLA_FLAGS"}
+    if "--xla_cpu_multi_thread_eigen=false" in os.environ.get("XLA_FLAGS", ""):
+        env["XLA_FLAGS"] = "--xla_cpu_multi_thread_eigen=false"
     proc = subprocess.run(
         [
             str(python),
@@ -621,6 +627,7 @@ def main(argv: list[str] | None = None) -> int:
             print(
                 f"rejax venv: {result['versions']}, devices {result['devices']}, threefry "
                 + ("unrolled (jaxdqn's lowering)" if result["unrolled_threefry"] else "as shipped")
+                + f", XLA_FLAGS {result['xla_flags']!r}"
             )
             print(
                 f"{'seeds':>5} {'rejax st/s':>10} {'jaxdqn st/s':>11} {'jaxdqn/rejax':>12} "
