@@ -15,6 +15,7 @@ import pytest
 from gymnasium import spaces
 
 import jaxdqn
+from compare import assert_same_run
 from jaxdqn.host import _reset_seed, evaluate_host, inspect_env, train_host
 
 GAMMA = 0.9
@@ -253,9 +254,5 @@ def test_host_trainer_equals_jax_trainer_on_a_deterministic_env():
     lengths = on_device.episode_lengths[on_device.episode_lengths > 0]
     assert (lengths == 6).any() and (lengths < 6).any()  # truncations and terminations
     np.testing.assert_array_equal(on_host.episode_lengths, on_device.episode_lengths)
-    np.testing.assert_array_equal(on_host.episode_returns, on_device.episode_returns)
-    np.testing.assert_array_equal(on_host.loss, on_device.loss)
-    for a, b in zip(
-        jax.tree.leaves(on_host.params), jax.tree.leaves(on_device.params), strict=True
-    ):
-        np.testing.assert_array_equal(np.asarray(a), np.asarray(b))
+    for i in (0, 1):
+        assert_same_run(on_host, i, on_device, i)

@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 import jaxdqn
+from compare import assert_same_run
 from jaxdqn.agents.dqn import Hyper
 from jaxdqn.train import init_seed, make_plan
 from mdps import Bandit, Chain, Treadmill
@@ -89,15 +90,6 @@ DET = BASE.replace(total_timesteps=1200, seed_group_size=8, learning_starts=100)
 @pytest.fixture(scope="module")
 def batch16():
     return jaxdqn.train(DET, Chain(), seeds=16, progress=False)
-
-
-def assert_same_run(a: jaxdqn.TrainResult, i: int, b: jaxdqn.TrainResult, j: int) -> None:
-    np.testing.assert_array_equal(
-        a.episode_returns[i, : a.episode_counts[i]], b.episode_returns[j, : b.episode_counts[j]]
-    )
-    np.testing.assert_array_equal(a.loss[i], b.loss[j])
-    for x, y in zip(jax.tree.leaves(a.params), jax.tree.leaves(b.params), strict=True):
-        np.testing.assert_array_equal(x[i], y[j])
 
 
 def test_seed_alone_equals_seed_in_batch(batch16):

@@ -948,33 +948,33 @@ def _run(
     bar.start_step = t * config.num_envs
     wall_start = time.perf_counter()
     interrupted = False
+
     # The host's work on a chunk (its logs, the progress bar, the checkpoint) overlaps the
     # device's work on the next: that chunk is dispatched first. Its state donates the
     # current one, so a checkpoint copies the current state to the host before.
-    pending = None
-    if t < iterations:
-        pending = (t, *runner.run_chunk(state, t, min(length, iterations - t)))
+    def dispatch(state: RunnerState, t0: int) -> tuple | None:
+        if t0 >= iterations:
+            return None
+        steps = min(length, iterations - t0)
+        return (t0, t0 + steps, *runner.run_chunk(state, t0, steps))
+
+    pending = dispatch(state, t)
     try:
         while pending is not None:
-            t0, state, logs, diverged_now = pending
-            steps = min(length, iterations - t0)
+            t0, t, state, logs, diverged_now = pending
             host_state = None
             try:
                 if checkpoint_dir is not None:
                     # Under jax.distributed every process gathers (a collective) and
                     # process 0 writes: the checkpoint directory must be shared.
                     host_state = to_host(state)
-                t = t0 + steps
-                pending = None
-                if t < iterations:
-                    pending = (t, *runner.run_chunk(state, t, min(length, iterations - t)))
+                pending = dispatch(state, t)
                 host_logs, diverged = to_host((logs, diverged_now))
             except KeyboardInterrupt:
                 interrupted = True
                 if checkpoint_dir is not None and host_state is None:
-                    host_state = to_host(state)
+                    host_state = to_host(state)  # not donated yet: the interrupt came first
                 host_logs, diverged = to_host((logs, diverged_now))
-                t = t0 + steps
             history.add(_logs_to_seeds(host_logs, num_seeds), t0)
             num_diverged = int(np.asarray(diverged).reshape(-1)[:num_seeds].sum())
             bar.update(t * config.num_envs, history.recent_return(), num_diverged)
