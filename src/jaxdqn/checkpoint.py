@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import io
 import json
+import re
 import shutil
 from pathlib import Path
 from typing import Any
@@ -18,7 +19,9 @@ import jax
 import numpy as np
 
 from jaxdqn.config import DQNConfig
-from jaxdqn.results import atomic_write
+from jaxdqn.rundir import atomic_write
+
+_STEP_DIR = re.compile(r"step_\d{12}")
 
 
 def _identity(config: DQNConfig, env_id: str, seeds: np.ndarray) -> dict[str, Any]:
@@ -54,9 +57,24 @@ def save(
     atomic_write(target / "history.npz", buffer.getvalue())
     latest = {"checkpoint": name, "step": step, **_identity(config, env_id, seeds)}
     atomic_write(directory / "latest.json", json.dumps(latest, indent=2).encode())
-    for old in directory.glob("step_*"):
-        if old.name != name:
+    for old in directory.iterdir():
+        if old.name != name and _STEP_DIR.fullmatch(old.name) and old.is_dir():
             shutil.rmtree(old, ignore_errors=True)
+
+
+def remove(directory: str | Path) -> None:
+    """Delete the checkpoints ``save`` wrote into ``directory`` (and it, once empty)."""
+    directory = Path(directory)
+    if not directory.is_dir():
+        return
+    for entry in directory.iterdir():
+        if _STEP_DIR.fullmatch(entry.name) and entry.is_dir() and not entry.is_symlink():
+            shutil.rmtree(entry)
+    (directory / "latest.json").unlink(missing_ok=True)
+    try:
+        directory.rmdir()
+    except OSError:
+        pass  # it holds files jaxdqn did not write: they stay
 
 
 def restore(
@@ -65,22 +83,31 @@ def restore(
     env_id: str,
     seeds: np.ndarray,
     reference: Any,
+    max_step: int,
 ) -> tuple[Any, int, dict[str, np.ndarray]] | None:
     """``(state, step, history)`` from the newest checkpoint, or ``None`` if there is none.
 
-    ``reference`` is the state's pytree of shapes (``jax.ShapeDtypeStruct``). Refuses
-    (``ValueError``) a checkpoint of a different run: config, environment or seeds.
+    ``reference`` is the state's pytree of shapes (``jax.ShapeDtypeStruct``); ``max_step``
+    the run's number of iterations. Refuses (``ValueError``) a checkpoint of a different run
+    (config, environment or seeds), a step outside the run and a path outside ``directory``.
     """
     import orbax.checkpoint as ocp
 
     directory = Path(directory).absolute()
     latest_path = directory / "latest.json"
     if not latest_path.is_file():
+        if directory.is_dir() and any(directory.iterdir()):
+            names = ", ".join(sorted(p.name for p in directory.iterdir())[:5])
+            raise ValueError(
+                f"{directory}: holds no jaxdqn checkpoint (no latest.json) but other files "
+                f"({names}); refusing to resume from it"
+            )
         return None
     try:
         latest = json.loads(latest_path.read_text())
-    except json.JSONDecodeError as error:
+    except (json.JSONDecodeError, UnicodeDecodeError) as error:
         raise ValueError(f"{latest_path}: not valid JSON ({error})") from error
+    _validate_latest(latest_path, latest, max_step)
     expected = _identity(config, env_id, seeds)
     for key, value in expected.items():
         if latest.get(key) != value:
@@ -108,3 +135,17 @@ def restore(
     ]
     state = jax.tree.unflatten(treedef, arrays)
     return state, int(latest["step"]), history
+
+
+def _validate_latest(path: Path, latest: Any, max_step: int) -> None:
+    if not isinstance(latest, dict):
+        raise ValueError(f"{path}: not a checkpoint record (a JSON object)")
+    step = latest.get("step")
+    if isinstance(step, bool) or not isinstance(step, int) or not 0 < step <= max_step:
+        raise ValueError(f"{path}: step {step!r} is not within the run (1..{max_step})")
+    name = latest.get("checkpoint")
+    if name != f"step_{step:012d}":
+        raise ValueError(
+            f"{path}: checkpoint {name!r} is not the folder of step {step} "
+            f"('step_{step:012d}' inside {path.parent})"
+        )

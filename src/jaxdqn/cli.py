@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import shutil
 import sys
 import typing
 from pathlib import Path
@@ -44,14 +43,6 @@ def _field_parser(field: dataclasses.Field, default: object):
         return text
 
     return parse
-
-
-def _config_help(name: str) -> str:
-    doc = DQNConfig.__doc__ or ""
-    for line in doc.splitlines():
-        if line.strip().startswith(f"{name}:") or f" {name}:" in line or f"{name} (" in line:
-            return line.strip()
-    return "see DQNConfig"
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -174,11 +165,14 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def _write_tables(result, final_returns, out: Path) -> str:
+def _tables(result, final_returns) -> tuple[dict[str, bytes], str]:
+    """The CLI's files beside a saved run: ``episodes.csv``, ``summary.md`` and
+    ``final_returns.npz`` (name -> bytes), and the summary's text."""
+    import io
+
     import numpy as np
     import pandas as pd
 
-    from jaxdqn.results import atomic_write
     from jaxdqn.stats import summarize
 
     rows = []
@@ -196,7 +190,6 @@ def _write_tables(result, final_returns, out: Path) -> str:
             )
         )
     episodes = pd.concat(rows, ignore_index=True)
-    atomic_write(out / "episodes.csv", episodes.to_csv(index=False).encode())
     per_seed = final_returns.mean(axis=1)
     stats = summarize(per_seed)
     lines = [
@@ -223,20 +216,49 @@ def _write_tables(result, final_returns, out: Path) -> str:
             f"| {int(seed)} | {per_seed[i]:.2f} | {int(result.episode_counts[i])} | {bool(result.diverged[i])} |"
         )
     text = "\n".join(lines) + "\n"
-    atomic_write(out / "summary.md", text.encode())
-    import io
-
     buffer = io.BytesIO()
     np.savez(buffer, final_returns=final_returns)
-    atomic_write(out / "final_returns.npz", buffer.getvalue())
-    return text
+    files = {
+        "episodes.csv": episodes.to_csv(index=False).encode(),
+        "summary.md": text.encode(),
+        "final_returns.npz": buffer.getvalue(),
+    }
+    return files, text
+
+
+def _train_options_error(args: argparse.Namespace) -> str | None:
+    """What is wrong with the train command's own options, before any work starts."""
+    from jaxdqn.rundir import OutputError, check_writable_path
+
+    if args.devices is not None and args.devices < 1:
+        return f"--devices must be >= 1, got {args.devices}"
+    if args.seeds < 1:
+        return f"--seeds must be >= 1, got {args.seeds}"
+    if args.eval_episodes_final < 1:
+        return f"--eval-episodes-final must be >= 1, got {args.eval_episodes_final}"
+    if args.chunk_steps is not None and args.chunk_steps < 1:
+        return f"--chunk-steps must be >= 1, got {args.chunk_steps}"
+    try:
+        if args.tensorboard:
+            check_writable_path(Path(args.tensorboard), "--tensorboard")
+    except OutputError as error:
+        return str(error)
+    return None
 
 
 def _train(args: argparse.Namespace) -> int:
     import jaxdqn
+    from jaxdqn.rundir import (
+        OutputError,
+        RunOutput,
+        prepare_output,
+        remove_owned,
+        staging_path,
+    )
 
-    if args.devices is not None and args.devices < 1:
-        print(f"jaxdqn: --devices must be >= 1, got {args.devices}", file=sys.stderr)
+    problem = _train_options_error(args)
+    if problem:
+        print(f"jaxdqn: {problem}", file=sys.stderr)
         return 2
     if args.devices is not None:
         jaxdqn.configure_cpu_devices(args.devices, quiet=True)
@@ -256,89 +278,107 @@ def _train(args: argparse.Namespace) -> int:
             num_processes=args.num_processes,
             process_id=args.process_id,
         )
-    if args.seeds < 1:
-        print(f"jaxdqn: --seeds must be >= 1, got {args.seeds}", file=sys.stderr)
-        return 2
     overrides = {
         name[len("config_") :]: value
         for name, value in vars(args).items()
         if name.startswith("config_") and value is not None
     }
+    out = Path(args.out)
+    writer = args.process_id in (None, 0)  # process 0 writes; the others only read
     try:
         config = DQNConfig(**overrides)
         jaxdqn.make(args.env)
-    except ValueError as error:
+        if writer:
+            output = prepare_output(
+                out, overwrite=args.overwrite, resume=args.resume, finished="manifest.json"
+            )
+        else:
+            work = staging_path(out) if args.overwrite else out
+            output = RunOutput(out, work, resume=args.resume)
+    except (ValueError, OutputError) as error:
         print(f"jaxdqn: {error}", file=sys.stderr)
         return 2
-    out = Path(args.out)
-    checkpoint_dir = out / "checkpoint"
-    if (out / "manifest.json").exists() and not args.overwrite:
-        print(
-            f"jaxdqn: {out} holds a finished run; pass --overwrite to replace it", file=sys.stderr
-        )
-        return 2
-    if checkpoint_dir.exists() and not (args.resume or args.overwrite):
-        print(
-            f"jaxdqn: {out} holds an interrupted run; pass --resume to continue it or --overwrite",
-            file=sys.stderr,
-        )
-        return 2
-    if args.process_id in (None, 0):
-        if args.overwrite and out.exists():
-            shutil.rmtree(out)
-        out.mkdir(parents=True, exist_ok=True)
-    import jax
-
-    devices = jax.devices()[: args.devices] if args.devices and jax.process_count() == 1 else None
     try:
-        result = jaxdqn.train(
-            config,
-            args.env,
-            seeds=args.seeds,
-            devices=devices,
-            chunk_steps=args.chunk_steps,
-            progress=not args.quiet,
-            checkpoint_dir=checkpoint_dir,
-            resume=args.resume,
-        )
+        return _train_into(args, config, output, writer)
     except KeyboardInterrupt:
-        print("jaxdqn: interrupted; continue with the same command and --resume", file=sys.stderr)
+        kept = (
+            f"the finished run in {out} is unchanged; continue the replacement with "
+            "--overwrite --resume"
+            if output.staged
+            else "continue with the same command and --resume"
+        )
+        print(f"jaxdqn: interrupted; {kept}", file=sys.stderr)
         return 130
     except (ValueError, MemoryError) as error:
+        if writer and not (output.work / "checkpoint" / "latest.json").exists():
+            remove_owned(output.work)  # nothing trained yet: leave no directory behind
         print(f"jaxdqn: {error}", file=sys.stderr)
         return 2
-    final_returns = jaxdqn.evaluate(result, episodes=args.eval_episodes_final)
+    finally:
+        output.release()
+
+
+def _train_into(args: argparse.Namespace, config: DQNConfig, output, writer: bool) -> int:
+    """Train, evaluate and write the run into ``output.work``; swap a replacement in."""
     import jax
 
-    if jax.process_index() != 0:
-        return 0  # process 0 writes the run; every process holds the whole result
-    result.save(out)
+    import jaxdqn
+    from jaxdqn import checkpoint as ckpt
+    from jaxdqn.rundir import record
+
+    checkpoint_dir = output.work / "checkpoint"
+    if writer:
+        record(output.work, ["checkpoint/"])
+    devices = jax.devices()[: args.devices] if args.devices and jax.process_count() == 1 else None
+    result = jaxdqn.train(
+        config,
+        args.env,
+        seeds=args.seeds,
+        devices=devices,
+        chunk_steps=args.chunk_steps,
+        progress=not args.quiet,
+        checkpoint_dir=checkpoint_dir,
+        resume=output.resume,
+    )
+    final_returns = jaxdqn.evaluate(result, episodes=args.eval_episodes_final)
+    if not writer:
+        return 0  # every process holds the whole result; process 0 writes it
+    files, text = _tables(result, final_returns)
+    result.save(output.work, extra_files=files)
     if args.tensorboard:
         from jaxdqn.experiments.outputs import write_tensorboard
 
         write_tensorboard(result, args.tensorboard)
-    text = _write_tables(result, final_returns, out)
-    shutil.rmtree(checkpoint_dir, ignore_errors=True)
+    ckpt.remove(checkpoint_dir)
+    left = output.commit()
     print(text)
-    print(f"saved to {out}")
+    print(f"saved to {output.target}")
+    if left:
+        print(
+            f"jaxdqn: the replaced run's folder {output.old_path} is kept: it holds files "
+            f"jaxdqn did not write ({', '.join(left[:5])})",
+            file=sys.stderr,
+        )
     return 0
 
 
 def _show(args: argparse.Namespace) -> int:
-    from jaxdqn.results import TrainResult
+    from jaxdqn.results import TrainResult, verified_file
 
     directory = Path(args.directory)
     try:
         TrainResult.load(directory)
+        text = verified_file(directory, "summary.md").decode("utf-8", errors="replace")
     except ValueError as error:
         print(f"jaxdqn: {error}", file=sys.stderr)
         return 2
-    summary = directory / "summary.md"
-    if not summary.is_file():
-        print(f"jaxdqn: {summary}: missing", file=sys.stderr)
-        return 2
-    print(summary.read_text())
+    print(_printable(text))
     return 0
+
+
+def _printable(text: str) -> str:
+    """``text`` without control characters (terminal escape sequences), newlines and tabs kept."""
+    return "".join(c for c in text if c in "\n\t" or (c.isprintable() and c != "\x7f"))
 
 
 def _experiment(args: argparse.Namespace) -> int:

@@ -21,7 +21,6 @@ import io
 import json
 import os
 import platform
-import tempfile
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -29,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from jaxdqn.config import DQNConfig
+from jaxdqn.rundir import atomic_write, record
 
 FORMAT_VERSION = 1
 _ARRAY_FIELDS = (
@@ -108,7 +108,11 @@ class TrainResult:
 
     # -- saving and loading --------------------------------------------------------------
 
-    def save(self, directory: str | os.PathLike) -> Path:
+    def save(
+        self, directory: str | os.PathLike, extra_files: dict[str, bytes] | None = None
+    ) -> Path:
+        """Write the run into ``directory``; ``extra_files`` (name -> bytes, such as the CLI's
+        tables) are written beside it and covered by the manifest too."""
         from flax import serialization
 
         directory = Path(directory)
@@ -130,6 +134,11 @@ class TrainResult:
             "metrics.npz": buffer.getvalue(),
             "params.msgpack": serialization.msgpack_serialize(_to_numpy(self.params)),
         }
+        for name in extra_files or {}:
+            if name in files or name == "manifest.json" or "/" in name:
+                raise ValueError(f"extra_files: {name!r} is not a free file name of a run")
+        files |= dict(extra_files or {})
+        record(directory, [*files, "manifest.json"])
         for name, data in files.items():
             atomic_write(directory / name, data)
         manifest = {name: hashlib.sha256(data).hexdigest() for name, data in files.items()}
@@ -143,12 +152,14 @@ class TrainResult:
         directory = Path(directory)
         manifest_path = directory / "manifest.json"
         manifest = _read_json(manifest_path)
+        if not isinstance(manifest, dict) or not all(isinstance(v, str) for v in manifest.values()):
+            raise ValueError(f"{manifest_path}: not a manifest (an object of SHA-256 digests)")
         contents: dict[str, bytes] = {}
         for name in ("run.json", "versions.json", "metrics.npz", "params.msgpack"):
             path = directory / name
             if name not in manifest:
                 raise ValueError(f"{manifest_path}: lists no {name}; not a jaxdqn result")
-            if not path.is_file():
+            if path.is_symlink() or not path.is_file():
                 raise ValueError(f"{path}: missing")
             data = path.read_bytes()
             if hashlib.sha256(data).hexdigest() != manifest[name]:
@@ -184,6 +195,22 @@ class TrainResult:
         )
 
 
+def verified_file(directory: str | os.PathLike, name: str) -> bytes:
+    """The bytes of ``directory/name`` if the run's manifest covers it and its SHA-256 matches
+    (a link is refused: it could point anywhere)."""
+    directory = Path(directory)
+    manifest = _read_json(directory / "manifest.json")
+    if not isinstance(manifest, dict) or name not in manifest:
+        raise ValueError(f"{directory / 'manifest.json'}: does not cover {name}")
+    path = directory / name
+    if path.is_symlink() or not path.is_file():
+        raise ValueError(f"{path}: missing or not a regular file")
+    data = path.read_bytes()
+    if hashlib.sha256(data).hexdigest() != manifest[name]:
+        raise ValueError(f"{path}: truncated or modified (SHA-256 differs from the manifest)")
+    return data
+
+
 def _to_numpy(tree: Any) -> Any:
     import jax
 
@@ -201,22 +228,6 @@ def _parse_json(path: Path, data: bytes) -> Any:
         return json.loads(data)
     except (json.JSONDecodeError, UnicodeDecodeError) as error:
         raise ValueError(f"{path}: not valid JSON ({error})") from error
-
-
-def atomic_write(path: str | os.PathLike, data: bytes) -> None:
-    """Write ``data`` to ``path`` through a temporary file in the same directory."""
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as handle:
-            handle.write(data)
-            handle.flush()
-            os.fsync(handle.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
 
 
 def library_versions() -> dict[str, str]:

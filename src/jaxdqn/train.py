@@ -936,7 +936,9 @@ def _run(
     state = None
     if checkpoint_dir is not None and resume:
         abstract = runner.abstract_state(*grouped_args)
-        restored = ckpt.restore(checkpoint_dir, config, env_id, seed_values, abstract)
+        restored = ckpt.restore(
+            checkpoint_dir, config, env_id, seed_values, abstract, max_step=iterations
+        )
         if restored is not None:
             state, t, history_data = restored
             history.restore(history_data)

@@ -9,10 +9,11 @@ budgets) or "tiny" (seconds; for the test suite).
 from __future__ import annotations
 
 import importlib
-import shutil
+import sys
 from pathlib import Path
 
 from jaxdqn.experiments.outputs import Outputs
+from jaxdqn.rundir import check_writable_path, prepare_output
 
 EXPERIMENTS: dict[str, str] = {
     "maze-random-goal": "jaxdqn.experiments.maze_random_goal",
@@ -54,7 +55,9 @@ def run_experiment(
 
     A directory holding a finished experiment (``summary.md``) is refused unless
     ``overwrite``; one holding an unfinished one is refused unless ``resume`` (finished
-    sub-runs are then loaded instead of trained again) or ``overwrite``.
+    sub-runs are then loaded instead of trained again) or ``overwrite``. A replacement is
+    written beside the old experiment and swapped in when it has finished; a directory
+    holding files jaxdqn did not write is never replaced (``rundir.py``).
     """
     names = available()
     if name not in names:
@@ -65,20 +68,33 @@ def run_experiment(
     seeds = module.DEFAULT_SEEDS if seeds is None else seeds
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise ValueError(f"seeds must be a positive int, got {seeds!r}")
+    if tensorboard is not None:
+        check_writable_path(Path(tensorboard), "tensorboard")
     out = Path(out)
-    if out.exists() and any(out.iterdir()):
-        finished = (out / "summary.md").exists()
-        if overwrite:
-            shutil.rmtree(out)
-        elif finished:
-            raise ValueError(f"{out} holds a finished experiment; pass overwrite (--overwrite)")
-        elif not resume:
-            raise ValueError(
-                f"{out} holds an unfinished experiment; pass resume (--resume) or overwrite"
-            )
-    outputs = Outputs(out, tensorboard=tensorboard)
-    outputs.write_json(
-        "experiment.json", {"experiment": name, "seeds": seeds, "scale": scale}, with_versions=True
+    output = prepare_output(
+        out, overwrite=overwrite, resume=resume, finished="summary.md", kind="experiment"
     )
-    module.run(outputs, seeds=seeds, scale=scale, progress=progress)
+    try:
+        outputs = Outputs(output.work, tensorboard=tensorboard)
+        outputs.write_json(
+            "experiment.json",
+            {"experiment": name, "seeds": seeds, "scale": scale},
+            with_versions=True,
+        )
+        module.run(outputs, seeds=seeds, scale=scale, progress=progress)
+        left = output.commit()
+    except KeyboardInterrupt:
+        if output.staged:
+            print(
+                f"jaxdqn: the finished experiment in {out} is unchanged; the replacement's "
+                f"finished sub-runs are kept in {output.work} (--overwrite --resume continues)",
+                file=sys.stderr,
+            )
+        raise
+    finally:
+        output.release()
+    if left:
+        print(
+            f"jaxdqn: kept the replaced experiment's other files in {out.parent}", file=sys.stderr
+        )
     return out

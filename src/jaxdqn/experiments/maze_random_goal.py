@@ -220,7 +220,7 @@ def _train_tabular(out: Outputs, name: str, config, env_pair, seeds: int) -> Tab
     if path.exists():
         return TabularResult.load(path)
     result = tabular.train_tabular(config, env_pair, seeds)
-    result.save(path)
+    result.save(out.path(f"runs/{name}.npz"))
     return result
 
 

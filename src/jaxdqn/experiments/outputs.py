@@ -10,11 +10,13 @@ from typing import Any
 
 import numpy as np
 
-from jaxdqn.results import TrainResult, atomic_write, library_versions
+from jaxdqn.results import TrainResult, library_versions
+from jaxdqn.rundir import record, write_owned
 
 
 class Outputs:
-    """An experiment's output directory. Every write is atomic (temporary file + rename)."""
+    """An experiment's output directory. Every write is atomic (temporary file + rename) and
+    recorded as jaxdqn's (``rundir.py``), so a replacement deletes only what was written."""
 
     def __init__(self, directory: str | Path, tensorboard: str | Path | None = None):
         self.dir = Path(directory)
@@ -22,14 +24,15 @@ class Outputs:
         self.tensorboard = None if tensorboard is None else Path(tensorboard)
 
     def path(self, name: str) -> Path:
+        """``dir/name``, its folder made and the path recorded as jaxdqn's (for a writer
+        outside this class, such as a saved tabular result)."""
         path = self.dir / name
         path.parent.mkdir(parents=True, exist_ok=True)
+        record(self.dir, [name])
         return path
 
     def write_bytes(self, name: str, data: bytes) -> Path:
-        path = self.path(name)
-        atomic_write(path, data)
-        return path
+        return write_owned(self.dir, name, data)
 
     def write_text(self, name: str, text: str) -> Path:
         return self.write_bytes(name, text.encode())
@@ -92,6 +95,7 @@ class Outputs:
         if (directory / "manifest.json").exists():
             return TrainResult.load(directory)
         result = train()
+        record(self.dir, [f"runs/{name}/"])
         result.save(directory)
         if self.tensorboard is not None:
             write_tensorboard(result, self.tensorboard / name)

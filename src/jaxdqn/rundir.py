@@ -1,0 +1,360 @@
+"""Output directories that jaxdqn owns: what it may write, replace and delete.
+
+A directory jaxdqn writes holds ``.jaxdqn-files``, the list of every path it wrote there (a
+path ending in ``/`` is a whole subtree, such as an orbax checkpoint); jaxdqn deletes only
+those paths. A replacement (``overwrite``) is written into a sibling staging directory and
+swapped in once it has finished, so one that fails leaves the old run intact. A lock file,
+held with ``flock`` for the whole run, keeps a second process out.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import fcntl
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Iterable, Iterator
+from pathlib import Path
+
+OWNED_LIST = ".jaxdqn-files"
+LOCK_NAME = ".jaxdqn.lock"
+_BOOKKEEPING = {OWNED_LIST, LOCK_NAME}
+# A run saved before the list existed is recognised by its manifest and these companions.
+_LEGACY_RUN_FILES = ("manifest.json", "episodes.csv", "summary.md", "final_returns.npz")
+
+
+class OutputError(ValueError):
+    """An output directory jaxdqn must not write, replace or resume."""
+
+
+def owned_paths(directory: Path) -> set[str]:
+    """The relative paths jaxdqn wrote into ``directory`` (subtrees end in ``/``)."""
+    listing = directory / OWNED_LIST
+    if listing.is_file() and not listing.is_symlink():
+        try:
+            names = json.loads(listing.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError) as error:
+            raise OutputError(f"{listing}: not valid JSON ({error})") from error
+        if not isinstance(names, list) or not all(isinstance(n, str) for n in names):
+            raise OutputError(f"{listing}: not a list of paths")
+        return {n for n in names if _safe_relative(n)}
+    manifest = directory / "manifest.json"
+    if manifest.is_file() and not manifest.is_symlink():
+        try:
+            listed = json.loads(manifest.read_text())
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            return set()
+        if isinstance(listed, dict) and "run.json" in listed:
+            names = {n for n in listed if isinstance(n, str) and _safe_relative(n)}
+            return names | set(_LEGACY_RUN_FILES) | {"checkpoint/"}
+    return set()
+
+
+def record(directory: str | os.PathLike, names: Iterable[str]) -> None:
+    """Add ``names`` (relative paths; ``x/`` for a subtree) to ``directory``'s owned list."""
+    directory = Path(directory)
+    names = set(names)
+    for name in names:
+        if not _safe_relative(name):
+            raise ValueError(f"{name!r}: not a relative path inside {directory}")
+    known = owned_paths(directory) if (directory / OWNED_LIST).is_file() else set()
+    if names <= known:
+        return
+    atomic_write(directory / OWNED_LIST, json.dumps(sorted(known | names), indent=1).encode())
+
+
+def write_owned(directory: str | os.PathLike, name: str, data: bytes) -> Path:
+    """Write ``directory/name`` atomically and record it as jaxdqn's."""
+    directory = Path(directory)
+    path = directory / name
+    path.parent.mkdir(parents=True, exist_ok=True)
+    record(directory, [name])
+    atomic_write(path, data)
+    return path
+
+
+def foreign_entries(directory: Path) -> list[str]:
+    """Paths under ``directory`` that jaxdqn did not write (links are never followed)."""
+    if not directory.is_dir():
+        return []
+    owned = owned_paths(directory)
+    subtrees = tuple(n for n in owned if n.endswith("/"))
+    foreign = []
+    for root, dirs, files in os.walk(directory):
+        rel_root = Path(root).relative_to(directory).as_posix()
+        prefix = "" if rel_root == "." else rel_root + "/"
+        if prefix and prefix.startswith(subtrees):
+            dirs[:] = []
+            continue
+        for name in [*files, *(d for d in dirs if os.path.islink(os.path.join(root, d)))]:
+            rel = prefix + name
+            if rel in owned or (not prefix and name in _BOOKKEEPING):
+                continue
+            if name.startswith(".") and name.endswith(".tmp"):
+                continue  # an atomic write that a kill interrupted
+            foreign.append(rel)
+        dirs[:] = [d for d in dirs if not os.path.islink(os.path.join(root, d))]
+    return sorted(foreign)
+
+
+def remove_owned(directory: Path) -> list[str]:
+    """Delete what jaxdqn wrote in ``directory`` and then the empty folders (the directory
+    too, once empty). Returns the paths left, which jaxdqn did not write."""
+    left = foreign_entries(directory)
+    owned = owned_paths(directory)
+    for name in sorted(owned, reverse=True):
+        path = directory / name.rstrip("/")
+        if name.endswith("/") and path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)
+        elif path.is_file() or path.is_symlink():
+            path.unlink()
+    for name in (OWNED_LIST, LOCK_NAME):
+        with contextlib.suppress(FileNotFoundError):
+            (directory / name).unlink()
+    folders = {directory / p for n in owned for p in Path(n).parents}
+    for folder in sorted(folders, key=lambda p: -len(p.parts)):
+        with contextlib.suppress(OSError):
+            folder.rmdir()  # only once empty: a folder that still holds other files stays
+    return left
+
+
+def atomic_write(path: str | os.PathLike, data: bytes) -> None:
+    """Write ``data`` to ``path`` through a temporary file in the same directory, with the
+    permissions the umask gives a new file (``0o644`` under the usual ``022``)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        os.fchmod(fd, 0o666 & ~_umask())
+        with os.fdopen(fd, "wb") as handle:
+            handle.write(data)
+            handle.flush()
+            os.fsync(handle.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+def _umask() -> int:
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def _safe_relative(name: str) -> bool:
+    parts = Path(name).parts
+    return bool(parts) and not Path(name).is_absolute() and ".." not in parts
+
+
+def check_writable_path(path: Path, what: str) -> None:
+    """Refuse ``path`` if it is a file or lies inside one, or if its nearest existing folder
+    cannot be written."""
+    if path.exists() and not path.is_dir():
+        raise OutputError(f"{what} {path}: exists and is not a directory")
+    parent = path
+    while not parent.exists():
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OutputError(f"{what} {path}: {parent} is a file, not a directory")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise OutputError(f"{what} {path}: {parent} is not writable")
+
+
+# --------------------------------------------------------------------------------------------
+# Locking
+# --------------------------------------------------------------------------------------------
+
+
+class DirectoryLock:
+    """An exclusive ``flock`` on ``directory/.jaxdqn.lock``; released when the process dies."""
+
+    def __init__(self, directory: Path):
+        self.path = directory / LOCK_NAME
+        self.fd: int | None = None
+
+    def acquire(self) -> None:
+        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            holder = os.read(fd, 64).decode(errors="replace").strip() or "unknown"
+            os.close(fd)
+            raise OutputError(
+                f"{self.path.parent} is being written by another jaxdqn process (PID {holder}); "
+                "wait for it or choose another directory"
+            ) from None
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()}\n".encode())
+        self.fd = fd
+
+    def release(self) -> None:
+        if self.fd is None:
+            return
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(self.path)
+        os.close(self.fd)
+        self.fd = None
+
+
+# --------------------------------------------------------------------------------------------
+# Planning a run's output
+# --------------------------------------------------------------------------------------------
+
+
+def staging_path(out: Path) -> Path:
+    """The sibling folder a replacement of ``out`` is written into before the swap."""
+    return out.parent / f".{out.name}.jaxdqn-staging"
+
+
+@dataclasses.dataclass
+class RunOutput:
+    """Where a run is written (``work``) and where it ends up (``target``)."""
+
+    target: Path
+    work: Path
+    resume: bool
+    locks: list[DirectoryLock] = dataclasses.field(default_factory=list)
+
+    @property
+    def staged(self) -> bool:
+        return self.work != self.target
+
+    @property
+    def old_path(self) -> Path:
+        """Where the replaced run goes during the swap (deleted unless it holds other files)."""
+        return self.target.parent / f".{self.target.name}.jaxdqn-old"
+
+    def commit(self) -> list[str]:
+        """Put a staged replacement in place of the old run, then delete the old run's files.
+        Returns paths the old directory still holds (files jaxdqn did not write)."""
+        if not self.staged:
+            return []
+        old = self.old_path
+        if old.exists():
+            if foreign_entries(old):
+                raise OutputError(f"{old}: left by an earlier replacement, holds other files")
+            remove_owned(old)
+        if self.target.exists():
+            os.rename(self.target, old)
+        os.rename(self.work, self.target)
+        self.work = self.target
+        return remove_owned(old) if old.exists() else []
+
+    def discard(self) -> None:
+        """Delete a staged replacement that failed (the old run is untouched)."""
+        if self.staged and self.work.exists():
+            remove_owned(self.work)
+
+    def release(self) -> None:
+        for lock in self.locks:
+            lock.release()
+        self.locks.clear()
+
+
+def prepare_output(
+    out: str | os.PathLike,
+    *,
+    overwrite: bool,
+    resume: bool,
+    finished: str,
+    kind: str = "run",
+    lock: bool = True,
+) -> RunOutput:
+    """Check ``out`` and lock it for a run; ``finished`` names the file a finished run holds.
+
+    - a new or empty directory is written in place;
+    - a finished run is replaced only with ``overwrite``, and only if every file in it is
+      jaxdqn's: the new run is staged beside it and swapped in when it finishes;
+    - an interrupted run is continued with ``resume`` or replaced with ``overwrite``;
+      ``overwrite`` with ``resume`` continues an interrupted replacement;
+    - a directory jaxdqn did not write is refused, naming what is in it.
+    """
+    out = Path(out)
+    check_writable_path(out, "--out")
+    staging = staging_path(out)
+    content = _content(out)
+    if content is not None and not owned_paths(out):
+        raise OutputError(
+            f"--out {out}: not empty and not written by jaxdqn (holds {_listing(content)}); "
+            "jaxdqn writes only into a new or empty directory or one of its own"
+        )
+    is_finished = (
+        content is not None and (out / finished).is_file() and finished in owned_paths(out)
+    )
+    if overwrite:
+        if content is not None and (foreign := foreign_entries(out)):
+            raise OutputError(
+                f"--out {out}: holds files jaxdqn did not write ({_listing(foreign)}); "
+                "--overwrite replaces only jaxdqn's own directories: move them away first"
+            )
+        if content is None and not resume:
+            return _locked(RunOutput(out, out, resume=False), lock)
+        staged_content = _content(staging)
+        if staged_content is not None and foreign_entries(staging):
+            raise OutputError(f"{staging}: holds files jaxdqn did not write; move it away")
+        if resume:
+            if staged_content is None:
+                raise OutputError(
+                    f"--out {out}: no interrupted replacement to resume ({staging} holds "
+                    "none); drop --resume to replace the run, or --overwrite to continue it"
+                )
+            return _locked(RunOutput(out, staging, resume=True), lock, out)
+        if staged_content is not None:
+            remove_owned(staging)
+        staging.mkdir(parents=True, exist_ok=True)
+        return _locked(RunOutput(out, staging, resume=False), lock, out)
+    if is_finished:
+        hint = "nothing to resume" if resume else "pass --overwrite to replace it"
+        raise OutputError(f"--out {out}: holds a finished {kind}; {hint}")
+    if content is None:
+        if resume:
+            raise OutputError(f"--out {out}: holds no interrupted {kind} to resume; drop --resume")
+        return _locked(RunOutput(out, out, resume=False), lock)
+    if not resume:
+        raise OutputError(
+            f"--out {out}: holds an interrupted {kind}; pass --resume to continue it or "
+            "--overwrite to replace it"
+        )
+    return _locked(RunOutput(out, out, resume=True), lock)
+
+
+def _content(directory: Path) -> list[str] | None:
+    """The entries of ``directory`` other than jaxdqn's bookkeeping; None if there are none."""
+    if not directory.is_dir():
+        return None
+    names = sorted(n for n in os.listdir(directory) if n not in _BOOKKEEPING)
+    return names or None
+
+
+def _listing(names: list[str], limit: int = 5) -> str:
+    shown = ", ".join(repr(n) for n in names[:limit])
+    return shown + (f" and {len(names) - limit} more" if len(names) > limit else "")
+
+
+def _locked(output: RunOutput, lock: bool, *also: Path) -> RunOutput:
+    if not lock:
+        return output
+    directories = [output.work, *also]
+    try:
+        for directory in directories:
+            directory.mkdir(parents=True, exist_ok=True)
+            held = DirectoryLock(directory)
+            held.acquire()
+            output.locks.append(held)
+    except BaseException:
+        output.release()
+        raise
+    return output
+
+
+@contextlib.contextmanager
+def locked_output(**kwargs) -> Iterator[RunOutput]:
+    output = prepare_output(**kwargs)
+    try:
+        yield output
+    finally:
+        output.release()
