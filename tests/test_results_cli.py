@@ -127,6 +127,16 @@ def test_unknown_option_is_refused(capsys):
         ({"max_grad_norm": float("-inf")}, "max_grad_norm"),
         ({"learning_rate": float("inf")}, "learning_rate"),
         ({"net_init": "xavier"}, "net_init"),
+        # Steps, updates and buffer rows are int32 inside the trainer.
+        ({"total_timesteps": 3_000_000_000}, "total_timesteps"),
+        ({"learning_starts": 2**31}, "learning_starts"),
+        ({"train_freq": 2**31}, "train_freq"),
+        ({"target_update_interval": 2**31}, "target_update_interval"),
+        ({"eval_freq": 2**31}, "eval_freq"),
+        ({"gradient_steps": 2**31}, "gradient_steps"),
+        ({"batch_size": 2**31, "buffer_size": 2**31}, "buffer_size"),
+        ({"seed_group_size": 2**31}, "seed_group_size"),
+        ({"total_timesteps": 2**31 - 1, "num_envs": 8}, "total_timesteps"),
     ],
 )
 def test_config_names_the_bad_field(changes, field):

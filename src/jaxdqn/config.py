@@ -34,6 +34,9 @@ SWEEPABLE_FIELDS: tuple[str, ...] = (
 )
 
 
+INT32_MAX = 2**31 - 1
+
+
 @dataclasses.dataclass(frozen=True)
 class DQNConfig:
     """A DQN run. Defaults are Stable-Baselines3's ``DQN`` defaults unless noted.
@@ -66,9 +69,7 @@ class DQNConfig:
         observations (rank-3 observations, ``uint8`` scaled to [0, 1]) before ``net_arch``.
       net_init: how weights and biases are drawn (``agents.networks.INITS``): "torch" (SB3's:
         PyTorch's default, weights and biases uniform in ±1/√fan_in), "lecun" (flax's) or
-        "glorot" (Keras's). Measured on Tank-v0 at 100k steps with SB3's defaults, 64 seeds
-        (the tank notebook): median greedy score 694 with "torch", 199 with "lecun"; SB3
-        itself scored 980, 689 and 491 on 3 seeds.
+        "glorot" (Keras's).
 
     Exploration:
       exploration: "linear" (SB3's schedule: ε from ``exploration_initial_eps`` to
@@ -161,6 +162,10 @@ class DQNConfig:
         for name in positive:
             if getattr(self, name) < 1:
                 fail(name, "must be >= 1")
+        # The trainer counts steps, updates and buffer rows in int32.
+        for name, field in self.__dataclass_fields__.items():
+            if field.type == "int" and getattr(self, name) > INT32_MAX:
+                fail(name, f"must be <= {INT32_MAX:,} (2**31 - 1: steps are counted in int32)")
         for name in ("learning_starts", "eval_freq"):
             if getattr(self, name) < 0:
                 fail(name, "must be >= 0")
@@ -196,11 +201,13 @@ class DQNConfig:
         for name in ("net_arch", "cnn_channels"):
             value = getattr(self, name)
             if not isinstance(value, tuple) or not all(
-                isinstance(v, int) and not isinstance(v, bool) and v >= 1 for v in value
+                isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 2**20 for v in value
             ):
-                fail(name, "must be a tuple of positive ints")
+                fail(name, "must be a tuple of positive ints (at most 2**20 each)")
         if self.total_timesteps < self.num_envs:
             fail("total_timesteps", f"must be >= num_envs ({self.num_envs})")
+        if self.total_timesteps + self.num_envs > INT32_MAX:
+            fail("total_timesteps", f"plus num_envs must be <= {INT32_MAX:,} (int32 steps)")
         if self.replay and self.buffer_size < self.batch_size:
             fail("buffer_size", f"must be >= batch_size ({self.batch_size})")
 
