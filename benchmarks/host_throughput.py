@@ -1,4 +1,4 @@
-"""Environment steps per second of ``jaxdqn.host.train_host`` on Gymnasium environments.
+"""Environment steps per second of ``jaxdqn.drivers.host.train_host`` on Gymnasium environments.
 
 For LunarLander-v3 and Gymnasium's Acrobot-v1, with 1, 10 and 64 seeds: the batched run
 (every seed's env copy in one vector env, the learner vmapped over seed groups) against the
@@ -11,7 +11,7 @@ number of seeds run one after another (one seed's steps per second does not depe
 follow it).
 
 Second table: ``vectorization="sync"`` (SyncVectorEnv) against ``"async"`` (AsyncVectorEnv,
-one worker process per sub-env), batched, the measurement behind ``host.py``'s default.
+one worker process per sub-env), batched, the measurement behind the host driver's default.
 
 Configuration: the Lunar Lander report's (``SEED_SYSTEMS.md`` §4), as the seed-consistency
 experiment runs it (``seed_consistency.BUDGETS["full"]``, ``--steps`` long): one hidden layer
@@ -32,10 +32,13 @@ import argparse
 import importlib.util
 import time
 
+import numpy as np
+
 import _common
 from jaxdqn import DQNConfig
+from jaxdqn.drivers.host import train_host
+from jaxdqn.envs.gymnasium_host import inspect_env
 from jaxdqn.experiments import seed_consistency
-from jaxdqn.host import train_host
 
 ENVS = ("gymnasium:LunarLander-v3", "gymnasium:Acrobot-v1")
 
@@ -50,8 +53,8 @@ def rate(config: DQNConfig, env: str, seeds: list[int], vectorization: str = "sy
     marks: list[tuple[int, float]] = []
     train_host(
         config,
-        env,
-        seeds,
+        inspect_env(env),
+        np.asarray(seeds),
         progress=False,
         vectorization=vectorization,
         callback=lambda step: marks.append((step, time.perf_counter())),

@@ -36,7 +36,6 @@ Sections:
 from __future__ import annotations
 
 import argparse
-import importlib
 import json
 import math
 import os
@@ -57,11 +56,10 @@ import _common
 import jaxdqn
 from jaxdqn import DQNConfig
 from jaxdqn.agents.buffer import Batch
-from jaxdqn.agents.dqn import dqn_loss, make_optimizer
-from jaxdqn.agents.networks import q_network
-
-# ``jaxdqn.train`` is the function; the module (``estimate_memory``, ``make_plan``) is this.
-trainer = importlib.import_module("jaxdqn.train")
+from jaxdqn.agents.dqn import make_optimizer
+from jaxdqn.drivers.common import seed_state_bytes
+from jaxdqn.inputs import resolve_env
+from jaxdqn.learner import gradient_update, make_plan
 
 HERE = Path(__file__).resolve().parent
 PEERS_VENV = HERE / ".peers-venv"
@@ -145,8 +143,8 @@ def run_training(
     total = time.perf_counter() - start
     (step0, time0, cpu0), (step1, time1, cpu1) = marks[0], marks[-1]
     timed_steps = (step1 - step0) * seeds
-    _, environment, env_params = trainer.resolve_env(env)
-    plan = trainer.make_plan(config, environment, env_params)
+    _, environment, env_params = resolve_env(env)
+    plan = make_plan(config, environment, env_params)
     num_groups = -(-seeds // group)
     row = Row(
         section=section,
@@ -163,7 +161,7 @@ def run_training(
         steps_per_cpu_s=timed_steps / (cpu1 - cpu0) if cpu1 > cpu0 else float("nan"),
         first_chunk_s=time0 - start,
         total_s=total,
-        est_mib_per_seed=trainer.estimate_memory(plan, 1, env_params) / 2**20,
+        est_mib_per_seed=seed_state_bytes(plan, env_params)[0] / 2**20,
         peak_rss_mib=_common.peak_rss_mib(),
     )
     del result
@@ -186,7 +184,7 @@ def learner_ceiling(
     num_groups = -(-seeds // group)
     devices = devices[: min(len(devices), num_groups)]
     groups_per_device = -(-num_groups // len(devices))
-    network = q_network(config, plan.num_actions, image=len(plan.obs_shape) == 3)
+    network = plan.network
     optimizer = make_optimizer(config)
     batch_size = plan.batch_size
 
@@ -210,12 +208,11 @@ def learner_ceiling(
         }
 
     def update(state, u):
+        # The learner's own update, on batches made once instead of sampled.
         batch = jax.tree.map(lambda x: x[u % pool], state["batches"])
-        grads, _ = jax.grad(dqn_loss, has_aux=True)(
-            state["params"], state["target_params"], batch, network.apply, config
+        params, opt_state, _, _ = gradient_update(
+            plan, state["params"], state["target_params"], state["opt_state"], batch
         )
-        updates_, opt_state = optimizer.update(grads, state["opt_state"], state["params"])
-        params = jax.tree.map(lambda p, d: p + d, state["params"], updates_)
         return {**state, "params": params, "opt_state": opt_state}
 
     chunk = max(1, min(updates, 500))

@@ -16,7 +16,8 @@ from gymnasium import spaces
 
 import jaxdqn
 from compare import assert_same_run
-from jaxdqn.host import _reset_seed, evaluate_host, inspect_env, train_host
+from jaxdqn.drivers.host import evaluate_host, train_host
+from jaxdqn.envs.gymnasium_host import inspect_env, reset_seed
 
 GAMMA = 0.9
 
@@ -129,7 +130,7 @@ def test_chain_learns_optimal_q(chain4):
 
 
 def test_treadmill_bootstraps_through_truncation():
-    result = train_host(BASE, TREADMILL, [0, 1], progress=False, devices=ONE_DEVICE)
+    result = train_host(BASE, inspect_env(TREADMILL), [0, 1], progress=False, devices=ONE_DEVICE)
     q = jaxdqn.q_values(result, np.ones((1, HostChain.N), np.float32))[:, 0]
     optimal = np.array([1 / (1 - GAMMA), GAMMA / (1 - GAMMA)])
     # Within 0.5 of Q* at this budget (still converging, from below); as termination the
@@ -167,9 +168,9 @@ def test_refused_spaces_name_the_space():
     with pytest.raises(ValueError, match=r"flat Box observation space .* got Dict"):
         jaxdqn.train(BASE, "gymnasium:jaxdqn_test/DictObs-v0", seeds=1)
     with pytest.raises(ValueError, match="checkpoint"):
-        train_host(BASE, CHAIN, [0], checkpoint_dir="/tmp/nowhere")
+        jaxdqn.train(BASE, CHAIN, [0], checkpoint_dir="/tmp/nowhere")
     with pytest.raises(ValueError, match="vectorization"):
-        train_host(BASE, CHAIN, [0], vectorization="threads")
+        train_host(BASE, inspect_env(CHAIN), [0], vectorization="threads")
 
 
 def test_cartpole_end_to_end_with_evaluation():
@@ -196,7 +197,7 @@ def test_cartpole_end_to_end_with_evaluation():
     assert jax.tree.leaves(result.params)[0].shape[0] == 2
     returns = jaxdqn.evaluate(result, episodes=3)
     assert returns.shape == (2, 3) and (returns >= 1).all()
-    np.testing.assert_array_equal(returns, evaluate_host(result, 3))
+    np.testing.assert_array_equal(returns, evaluate_host(result, inspect_env(result.env_id), 3))
     assert jaxdqn.q_values(result, np.zeros((5, 4))).shape == (2, 5, 2)
 
     # The tuple form, with kwargs for gymnasium.make (same shapes: no new compilation).
@@ -216,7 +217,7 @@ def test_lunar_lander_sub_envs_are_seeded_by_seed_and_copy():
     first = host_env.vector(3, "sync")
     second = host_env.vector(2, "sync")
     try:
-        seeds = [_reset_seed(s, 1, 0) for s in (0, 1, 2)]
+        seeds = [reset_seed(s, 1, 0) for s in (0, 1, 2)]
         obs_a, _ = first.reset(seed=seeds)
         obs_b, _ = second.reset(seed=seeds[1:])
     finally:

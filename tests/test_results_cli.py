@@ -92,7 +92,7 @@ def test_a_finished_run_is_not_overwritten(run_dir, capsys):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["train", "--env", "Nope-v0", "--out", "x"], "valid ids"),
+        (["train", "--env", "Nope-v0", "--out", "x"], "Valid ids"),
         (["train", "--seeds", "-3", "--out", "x"], "--seeds"),
         (["train", "--learning-rate", "-1", "--out", "x"], "learning_rate"),
         (["train", "--loss", "l7", "--out", "x"], "loss"),

@@ -10,7 +10,8 @@ import pytest
 import jaxdqn
 from compare import assert_same_run
 from jaxdqn.agents.dqn import Hyper
-from jaxdqn.train import init_seed, make_plan
+from jaxdqn.drivers.device import init_seed
+from jaxdqn.learner import make_plan
 from mdps import Bandit, Chain, Treadmill
 
 # Small and fast: a 32-unit MLP, a few thousand steps, two seeds in one group.
@@ -186,7 +187,7 @@ def test_bad_arguments_are_refused_before_work():
         jaxdqn.train(BASE, Chain(), seeds=0)
     with pytest.raises(ValueError, match="distinct"):
         jaxdqn.train(BASE, Chain(), seeds=[1, 1])
-    with pytest.raises(ValueError, match="valid ids"):
+    with pytest.raises(ValueError, match="Valid ids"):
         jaxdqn.train(BASE, "NoSuchEnv-v0")
     with pytest.raises(ValueError, match="grid field"):
         jaxdqn.sweep(BASE, Chain(), grid={"nope": [1]})

@@ -12,11 +12,11 @@ unroll_threefry_on_cpu()  # the same random bits, without the CPU's rolled loop 
 # ruff: noqa: E402
 
 from jaxdqn.agents.tabular import QLearningConfig, TabularResult, greedy_success, train_tabular
+from jaxdqn.api import evaluate, policy, q_values, seed_params, sweep, train, trained_env
 from jaxdqn.config import SWEEPABLE_FIELDS, DQNConfig
 from jaxdqn.envs import ENV_IDS, make
 from jaxdqn.envs.gym_adapter import GymnasiumEnv, JaxVectorEnv, register_gymnasium_envs
 from jaxdqn.results import TrainResult
-from jaxdqn.train import evaluate, q_values, sweep, train
 
 __version__ = "0.1.0"
 
@@ -37,8 +37,11 @@ __all__ = [
     "evaluate",
     "greedy_success",
     "make",
+    "policy",
     "q_values",
+    "seed_params",
     "sweep",
     "train",
     "train_tabular",
+    "trained_env",
 ]

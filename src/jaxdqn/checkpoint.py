@@ -24,8 +24,13 @@ from jaxdqn.rundir import atomic_write
 _STEP_DIR = re.compile(r"step_\d{12}")
 
 
-def _identity(config: DQNConfig, env_id: str, seeds: np.ndarray) -> dict[str, Any]:
-    return {"config": config.to_dict(), "env_id": env_id, "seeds": [int(s) for s in seeds]}
+def _identity(
+    config: DQNConfig, env_id: str, seeds: np.ndarray, env_identity: dict | None
+) -> dict[str, Any]:
+    out = {"config": config.to_dict(), "env_id": env_id, "seeds": [int(s) for s in seeds]}
+    if env_identity is not None:
+        out["env"] = env_identity
+    return out
 
 
 def save(
@@ -36,6 +41,7 @@ def save(
     config: DQNConfig,
     env_id: str,
     seeds: np.ndarray,
+    env_identity: dict | None = None,
 ) -> None:
     import orbax.checkpoint as ocp
 
@@ -55,7 +61,7 @@ def save(
     buffer = io.BytesIO()
     np.savez(buffer, **history)
     atomic_write(target / "history.npz", buffer.getvalue())
-    latest = {"checkpoint": name, "step": step, **_identity(config, env_id, seeds)}
+    latest = {"checkpoint": name, "step": step, **_identity(config, env_id, seeds, env_identity)}
     atomic_write(directory / "latest.json", json.dumps(latest, indent=2).encode())
     for old in directory.iterdir():
         if old.name != name and _STEP_DIR.fullmatch(old.name) and old.is_dir():
@@ -84,6 +90,7 @@ def restore(
     seeds: np.ndarray,
     reference: Any,
     max_step: int,
+    env_identity: dict | None = None,
 ) -> tuple[Any, int, dict[str, np.ndarray]] | None:
     """``(state, step, history)`` from the newest checkpoint, or ``None`` if there is none.
 
@@ -108,8 +115,10 @@ def restore(
     except (json.JSONDecodeError, UnicodeDecodeError) as error:
         raise ValueError(f"{latest_path}: not valid JSON ({error})") from error
     _validate_latest(latest_path, latest, max_step)
-    expected = _identity(config, env_id, seeds)
+    expected = _identity(config, env_id, seeds, env_identity)
     for key, value in expected.items():
+        if key == "env" and key not in latest:
+            continue  # a checkpoint written before environments were recorded
         if latest.get(key) != value:
             raise ValueError(
                 f"{latest_path}: the checkpoint is of another run ({key} differs); "

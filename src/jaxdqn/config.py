@@ -36,6 +36,45 @@ SWEEPABLE_FIELDS: tuple[str, ...] = (
 
 INT32_MAX = 2**31 - 1
 
+#: One line per ``DQNConfig`` field: what it sets (the CLI's ``--help`` shows these).
+FIELD_HELP: dict[str, str] = {
+    "total_timesteps": "environment steps per seed (summed over its num_envs copies)",
+    "num_envs": "parallel environment copies per seed",
+    "learning_rate": "optimizer step size",
+    "buffer_size": "replay transitions kept per seed (capped at total_timesteps)",
+    "learning_starts": "steps collected before the first update",
+    "batch_size": "transitions per gradient update",
+    "tau": "target update weight: θ⁻ ← τθ + (1−τ)θ⁻ (1: hard copy)",
+    "gamma": "discount factor",
+    "train_freq": "update every this many vector-environment steps",
+    "gradient_steps": "gradient updates each time the network is trained",
+    "target_update_interval": "steps between target-network updates",
+    "exploration": "linear (SB3's ε schedule), episode_decay (ε × epsilon_decay per episode) "
+    "or boltzmann (softmax of Q / temperature)",
+    "exploration_fraction": "fraction of the run over which linear ε decays",
+    "exploration_initial_eps": "ε at the start",
+    "exploration_final_eps": "ε at the end of the decay (the floor for episode_decay)",
+    "epsilon_decay": "episode_decay: ε multiplied by this after every episode",
+    "temperature": "boltzmann: the softmax temperature",
+    "max_grad_norm": "global gradient-norm clip (inf: no clipping)",
+    "loss": "huber (SB3's smooth L1) or mse",
+    "optimizer": "adam, rmsprop or sgd",
+    "adam_eps": "Adam's ε",
+    "double_dqn": "Double DQN targets (online network picks, target network values)",
+    "dueling": "dueling head: state value plus mean-centred advantages",
+    "n_steps": "n-step returns",
+    "net_arch": "hidden layer sizes of the MLP, comma-separated",
+    "cnn_channels": "3×3 stride-2 conv layers for image observations, comma-separated",
+    "net_init": "weight initialisation: torch (SB3's), lecun (flax's) or glorot (Keras's)",
+    "replay": "experience replay (false: train on the latest batch only)",
+    "target_network": "a target network (false: targets from the online network)",
+    "eval_freq": "greedy evaluation every this many steps (0: only at the end)",
+    "eval_episodes": "episodes per in-loop evaluation",
+    "seed_group_size": "seeds vmapped together; a seed's numbers depend on it, not on the "
+    "seed or device count",
+    "prng_impl": "JAX PRNG implementation: threefry, rbg or unsafe_rbg",
+}
+
 
 @dataclasses.dataclass(frozen=True)
 class DQNConfig:

@@ -72,10 +72,27 @@ class TrainResult:
     params: Any  # pytree, leaves [S, ...]
     hyperparams: dict[str, np.ndarray]  # sweepable values per seed, [S]
     wall_time: float = float("nan")
+    # The environment trained on (``envs/record.py``): its record, its parameters as a state
+    # dict of arrays, and (in memory only, never saved) the object itself.
+    env: dict[str, Any] | None = None
+    env_params: Any = None
+    env_object: Any = dataclasses.field(default=None, repr=False, compare=False)
 
     @property
     def num_seeds(self) -> int:
         return len(self.seeds)
+
+    def __repr__(self) -> str:
+        recent = [
+            np.nanmean(row[max(0, count - 10) : count]) if count else np.nan
+            for row, count in zip(self.episode_returns, self.episode_counts, strict=True)
+        ]
+        median = float(np.nanmedian(recent)) if np.isfinite(recent).any() else float("nan")
+        return (
+            f"TrainResult(env={self.env_id!r}, seeds={self.num_seeds}, "
+            f"steps={self.config.total_timesteps:,}, median return of the last 10 episodes="
+            f"{median:.2f}, diverged={int(np.sum(self.diverged))})"
+        )
 
     @property
     def eval_returns(self) -> np.ndarray:
@@ -123,6 +140,7 @@ class TrainResult:
             "config": self.config.to_dict(),
             "wall_time": self.wall_time,
             "hyperparams": sorted(self.hyperparams),
+            "env": self.env,
         }
         arrays = {name: np.asarray(getattr(self, name)) for name in _ARRAY_FIELDS}
         arrays |= {f"hyper_{k}": np.asarray(v) for k, v in self.hyperparams.items()}
@@ -134,6 +152,10 @@ class TrainResult:
             "metrics.npz": buffer.getvalue(),
             "params.msgpack": serialization.msgpack_serialize(_to_numpy(self.params)),
         }
+        if self.env_params is not None:
+            files["env_params.msgpack"] = serialization.msgpack_serialize(
+                _to_numpy(self.env_params)
+            )
         for name in extra_files or {}:
             if name in files or name == "manifest.json" or "/" in name:
                 raise ValueError(f"extra_files: {name!r} is not a free file name of a run")
@@ -182,6 +204,18 @@ class TrainResult:
             params = serialization.msgpack_restore(contents["params.msgpack"])
         except Exception as error:
             raise ValueError(f"{directory / 'params.msgpack'}: unreadable ({error})") from error
+        env_params = None
+        if "env_params.msgpack" in manifest:
+            data = verified_file(directory, "env_params.msgpack")
+            try:
+                env_params = serialization.msgpack_restore(data)
+            except Exception as error:
+                raise ValueError(
+                    f"{directory / 'env_params.msgpack'}: unreadable ({error})"
+                ) from error
+        env = run.get("env")
+        if env is not None and not isinstance(env, dict):
+            raise ValueError(f"{directory / 'run.json'}: env {env!r} is not a record")
         missing = [n for n in _ARRAY_FIELDS if n not in arrays]
         if missing:
             raise ValueError(f"{directory / 'metrics.npz'}: lacks {', '.join(missing)}")
@@ -191,6 +225,8 @@ class TrainResult:
             params=params,
             hyperparams={k: arrays[f"hyper_{k}"] for k in run.get("hyperparams", [])},
             wall_time=float(run.get("wall_time", float("nan"))),
+            env=env,
+            env_params=env_params,
             **{name: arrays[name] for name in _ARRAY_FIELDS},
         )
 

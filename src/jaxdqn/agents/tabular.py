@@ -205,7 +205,7 @@ class TabularResult:
 
 def resolve_maze(env: Any) -> tuple[str, Maze, MazeParams]:
     """``(env_id, maze, params)`` from ``"Maze-v0"``, an ``(env, params)`` pair or a ``Maze``."""
-    from jaxdqn.train import resolve_env
+    from jaxdqn.inputs import resolve_env
 
     env_id, environment, params = resolve_env(env)
     if not isinstance(environment, Maze):
@@ -388,7 +388,7 @@ def train_tabular(
         all local devices, so both cores of a 2-core CPU work; the last block is padded by
         repeating the last seed). A seed's numbers do not depend on the split.
     """
-    from jaxdqn.train import resolve_seeds
+    from jaxdqn.inputs import resolve_seeds
 
     if not isinstance(config, QLearningConfig):
         raise ValueError(f"config must be a QLearningConfig, got {type(config).__name__}")

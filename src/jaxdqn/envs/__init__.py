@@ -7,6 +7,8 @@ import importlib
 import inspect
 from typing import Any
 
+import numpy as np
+
 from jaxdqn.envs.core import Box, Discrete, Environment, EnvParams, EnvState, Space
 
 # id -> (module, class name, constructor keyword arguments fixed by the id)
@@ -35,7 +37,7 @@ def make(env_id: str, **overrides: Any) -> tuple[Environment, EnvParams]:
     is compiled.
     """
     if env_id not in _REGISTRY:
-        raise ValueError(f"unknown env_id {env_id!r}; valid ids: {', '.join(ENV_IDS)}")
+        raise ValueError(unknown_id_message(env_id))
     module_name, class_name, fixed = _REGISTRY[env_id]
     try:
         module = importlib.import_module(module_name)
@@ -52,7 +54,11 @@ def make(env_id: str, **overrides: Any) -> tuple[Environment, EnvParams]:
         and name not in fixed
     ]
     ctor_kwargs = {k: v for k, v in overrides.items() if k in ctor_names}
-    env = cls(**fixed, **ctor_kwargs)
+    try:
+        env = cls(**fixed, **ctor_kwargs)
+    except (TypeError, AttributeError) as error:
+        shown = ", ".join(f"{k}={v!r}" for k, v in ctor_kwargs.items())
+        raise ValueError(f"{env_id}: constructor option(s) {shown} refused ({error})") from None
     params = env.default_params
     param_names = [f.name for f in dataclasses.fields(params)]
     param_kwargs = {k: v for k, v in overrides.items() if k not in ctor_kwargs}
@@ -63,10 +69,48 @@ def make(env_id: str, **overrides: Any) -> tuple[Environment, EnvParams]:
             f"constructor options: {', '.join(ctor_names) or '(none)'}; "
             f"parameters: {', '.join(param_names)}"
         )
+    for name, value in param_kwargs.items():
+        _check_param(env_id, name, value)
     if param_kwargs:
         params = params.replace(**param_kwargs)
     env.check_params(params)
+    env.make_spec = MakeSpec(env_id, ctor_kwargs)
     return env, params
+
+
+def unknown_id_message(env_id: Any) -> str:
+    """Says an id is unknown, with the nearest ids and the ``gymnasium:`` prefix."""
+    import difflib
+
+    near = difflib.get_close_matches(str(env_id), ENV_IDS, n=3, cutoff=0.5)
+    hint = f" Did you mean {', '.join(near)}?" if near else ""
+    return (
+        f"unknown env_id {env_id!r}.{hint} Valid ids: {', '.join(ENV_IDS)}; any Gymnasium "
+        f"environment trains as 'gymnasium:<id>' (e.g. 'gymnasium:{env_id}')"
+    )
+
+
+def _check_param(env_id: str, name: str, value: Any) -> None:
+    """A parameter override must be a number (or an array of numbers) an int32 can count."""
+    try:
+        array = np.asarray(value)
+    except (TypeError, ValueError):
+        array = np.asarray(object())
+    if array.dtype.kind not in "biuf":
+        raise ValueError(f"{env_id}: {name}={value!r} must be a number")
+    if array.dtype.kind in "iu" and array.size and np.abs(array).max() >= 2**31:
+        raise ValueError(f"{env_id}: {name}={value!r} must be below 2**31")
+    if array.dtype.kind == "f" and not np.isfinite(array).all():
+        raise ValueError(f"{env_id}: {name}={value!r} must be finite")
+
+
+@dataclasses.dataclass(frozen=True)
+class MakeSpec:
+    """How ``make`` built an environment: its id and constructor options (the parameters
+    travel separately, as the ``EnvParams`` pytree)."""
+
+    env_id: str
+    options: dict[str, Any]
 
 
 __all__ = [
@@ -77,6 +121,7 @@ __all__ = [
     "EnvParams",
     "EnvState",
     "Environment",
+    "MakeSpec",
     "Space",
     "make",
 ]

@@ -290,7 +290,7 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool = True) -> None:
             f"dqn_{setting}",
             lambda env=env, params=params: _train_dqn(dqn, env, params, seeds, progress),
         )
-        from jaxdqn.train import q_values
+        from jaxdqn.api import q_values
 
         n = env.num_free_cells
         q = q_values(dqn_result, all_observations(env).reshape(-1, 4), (env, params))
@@ -325,7 +325,7 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool = True) -> None:
 
 
 def _train_dqn(config: DQNConfig, env, params, seeds: int, progress: bool):
-    from jaxdqn.train import train
+    from jaxdqn.api import train
 
     return train(config, (env, params), seeds=seeds, progress=progress)
 

@@ -18,7 +18,8 @@ import numpy as np
 
 from jaxdqn.config import DQNConfig
 from jaxdqn.results import TrainResult
-from jaxdqn.train import make_plan, resolve_env
+from jaxdqn.inputs import resolve_env
+from jaxdqn.learner import make_plan
 
 #: ``policy(params, obs, key) -> action``: a pure function of one observation.
 Policy = Callable[[Any, jax.Array, jax.Array], jax.Array]

@@ -1,0 +1,1 @@
+"""Drivers: where the environment steps (``device``: pure JAX, jitted; ``host``: Gymnasium)."""

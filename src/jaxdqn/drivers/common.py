@@ -1,0 +1,311 @@
+"""What both drivers share: seed padding, hyperparameter rows, history, progress, the result."""
+
+from __future__ import annotations
+
+import math
+import os
+import sys
+import time
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+
+from jaxdqn.agents.dqn import Hyper
+from jaxdqn.config import DQNConfig
+from jaxdqn.learner import Plan, StepLog, init_state
+from jaxdqn.results import TrainResult
+
+LOG_KINDS = ("loss", "q_mean", "epsilon")
+
+
+def pad_index(count: int, multiple: int) -> np.ndarray:
+    """Row indices ``[padded]``: ``0 .. count-1``, then the last row repeated up to a
+    multiple of ``multiple`` (whole seed groups; the padding is dropped at the end)."""
+    padded = -(-count // multiple) * multiple
+    return np.minimum(np.arange(padded), count - 1)
+
+
+def say_padding(num_seeds: int, num_padded: int, where: str) -> None:
+    if num_padded != num_seeds and jax.process_index() == 0:
+        print(
+            f"jaxdqn: {num_seeds} seeds padded to {num_padded} ({where}); the padding is dropped",
+            file=sys.stderr,
+        )
+
+
+def hyper_rows(
+    config: DQNConfig, num_seeds: int, overrides: dict[str, np.ndarray] | None = None
+) -> dict[str, np.ndarray]:
+    """Each sweepable hyperparameter as one float32 value per seed row ``[S]``."""
+    rows = {
+        name: np.full(num_seeds, getattr(config, name), np.float32)
+        for name in Hyper.__dataclass_fields__
+    }
+    rows.update({k: np.asarray(v, np.float32) for k, v in (overrides or {}).items()})
+    return rows
+
+
+def log_every(config: DQNConfig, log_interval: int | None) -> int:
+    """Iterations per bin of the logged loss / Q / ε curves (about 500 bins by default)."""
+    if log_interval:
+        return max(1, log_interval // config.num_envs)
+    return max(1, config.num_iterations // 500)
+
+
+# --------------------------------------------------------------------------------------------
+# Progress and history
+# --------------------------------------------------------------------------------------------
+
+
+class Progress:
+    """A progress line on stderr: steps, env-steps/s over all seeds, recent return, ETA."""
+
+    def __init__(self, total_steps: int, num_seeds: int, enabled: bool, start_step: int = 0):
+        self.total = total_steps
+        self.num_seeds = num_seeds
+        self.enabled = enabled
+        self.start = time.perf_counter()
+        self.start_step = start_step
+
+    def update(self, step: int, recent_return: float, num_diverged: int) -> None:
+        if not self.enabled:
+            return
+        elapsed = time.perf_counter() - self.start
+        done = step - self.start_step
+        rate = done / elapsed if elapsed > 0 else float("nan")
+        eta = (self.total - step) / rate if rate > 0 else float("nan")
+        eta_text = time.strftime("%H:%M:%S", time.gmtime(eta)) if math.isfinite(eta) else "--"
+        line = (
+            f"\rstep {step:,}/{self.total:,} ({100 * step / self.total:5.1f}%) | "
+            f"{rate * self.num_seeds:,.0f} env-steps/s over {self.num_seeds} seeds | "
+            f"mean recent return {recent_return:.2f} | ETA {eta_text}"
+        )
+        if num_diverged:
+            line += f" | diverged: {num_diverged}"
+        if sys.stderr.isatty():
+            print(line, end="", file=sys.stderr, flush=True)
+        else:
+            print(line[1:], file=sys.stderr, flush=True)
+
+    def close(self) -> None:
+        if self.enabled and sys.stderr.isatty():
+            print(file=sys.stderr, flush=True)
+
+
+class History:
+    """Per-seed episode records and binned learner metrics, accumulated chunk by chunk."""
+
+    def __init__(self, num_seeds: int, iterations: int, log_interval: int, num_envs: int):
+        self.num_envs = num_envs
+        self.log_interval = log_interval
+        bins = -(-iterations // log_interval)
+        self.sums = {k: np.zeros((num_seeds, bins)) for k in LOG_KINDS}
+        self.counts = {k: np.zeros((num_seeds, bins)) for k in LOG_KINDS}
+        self.returns: list[list[np.ndarray]] = [[] for _ in range(num_seeds)]
+        self.lengths: list[list[np.ndarray]] = [[] for _ in range(num_seeds)]
+        self.end_steps: list[list[np.ndarray]] = [[] for _ in range(num_seeds)]
+
+    def add(self, logs: StepLog, t0: int) -> None:
+        """``logs`` leaves ``[S, L, ...]`` for iterations ``t0 .. t0 + L - 1``."""
+        length = logs.done.shape[1]
+        bins = (t0 + np.arange(length)) // self.log_interval
+        for name in LOG_KINDS:
+            values = np.asarray(getattr(logs, name), np.float64)  # [S, L]
+            valid = np.isfinite(values)
+            for s in range(values.shape[0]):
+                np.add.at(self.sums[name][s], bins[valid[s]], values[s][valid[s]])
+                np.add.at(self.counts[name][s], bins[valid[s]], 1)
+        done = np.asarray(logs.done)  # [S, L, E]
+        for s in range(done.shape[0]):
+            step_idx, _ = np.nonzero(done[s])
+            self.returns[s].append(np.asarray(logs.episode_return[s])[done[s]])
+            self.lengths[s].append(np.asarray(logs.episode_length[s])[done[s]])
+            self.end_steps[s].append((t0 + step_idx + 1) * self.num_envs)
+
+    def recent_return(self, window: int = 10) -> float:
+        means = []
+        for chunks in self.returns:
+            values = np.concatenate(chunks) if chunks else np.zeros(0)
+            if values.size:
+                means.append(values[-window:].mean())
+        return float(np.mean(means)) if means else float("nan")
+
+    def state(self) -> dict[str, np.ndarray]:
+        """Arrays that checkpoint the history exactly."""
+        out: dict[str, np.ndarray] = {}
+        for name in self.sums:
+            out[f"sum_{name}"] = self.sums[name]
+            out[f"count_{name}"] = self.counts[name]
+        for kind in ("returns", "lengths", "end_steps"):
+            lists = getattr(self, kind)
+            flat = [np.concatenate(c) if c else np.zeros(0) for c in lists]
+            out[f"{kind}_sizes"] = np.asarray([f.size for f in flat])
+            out[f"{kind}_values"] = np.concatenate(flat) if flat else np.zeros(0)
+        return out
+
+    def restore(self, data: dict[str, np.ndarray]) -> None:
+        for name in self.sums:
+            if np.shape(data[f"sum_{name}"]) != self.sums[name].shape:
+                raise ValueError(f"checkpoint history: sum_{name} has another shape")
+            self.sums[name] = np.array(data[f"sum_{name}"])
+            self.counts[name] = np.array(data[f"count_{name}"])
+        for kind in ("returns", "lengths", "end_steps"):
+            sizes = data[f"{kind}_sizes"]
+            values = np.split(data[f"{kind}_values"], np.cumsum(sizes)[:-1])
+            setattr(self, kind, [[v] for v in values])
+
+    def padded(self, kind: str, dtype: Any) -> np.ndarray:
+        lists = [np.concatenate(c) if c else np.zeros(0) for c in getattr(self, kind)]
+        width = max((x.size for x in lists), default=0)
+        fill = np.nan if np.issubdtype(dtype, np.floating) else -1
+        out = np.full((len(lists), width), fill, dtype=dtype)
+        for i, x in enumerate(lists):
+            out[i, : x.size] = x
+        return out
+
+    def means(self, name: str) -> np.ndarray:
+        with np.errstate(invalid="ignore", divide="ignore"):
+            return self.sums[name] / self.counts[name]
+
+
+def make_result(
+    *,
+    env_id: str,
+    plan: Plan,
+    seeds: np.ndarray,
+    history: History,
+    final: dict[str, Any],
+    eval_returns: np.ndarray,
+    hyperparams: dict[str, np.ndarray],
+    wall_time: float,
+) -> TrainResult:
+    """A ``TrainResult`` from a run's history and the final per-seed arrays ``final``
+    (``params``, ``diverged``, ``diverged_step``)."""
+    num_envs = plan.config.num_envs
+    return TrainResult(
+        env_id=env_id,
+        config=plan.config,
+        seeds=seeds,
+        episode_returns=history.padded("returns", np.float32),
+        episode_lengths=history.padded("lengths", np.int64),
+        episode_end_steps=history.padded("end_steps", np.int64),
+        log_steps=(np.arange(history.sums["loss"].shape[1]) + 1) * history.log_interval * num_envs,
+        loss=history.means("loss"),
+        q_mean=history.means("q_mean"),
+        epsilon=history.means("epsilon"),
+        eval_steps=(np.arange(plan.num_evals) + 1) * plan.eval_every * num_envs,
+        eval_episode_returns=np.asarray(eval_returns),
+        diverged=np.asarray(final["diverged"]),
+        diverged_step=np.asarray(final["diverged_step"]),
+        params=final["params"],
+        hyperparams={k: np.asarray(v) for k, v in hyperparams.items()},
+        wall_time=wall_time,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Memory
+# --------------------------------------------------------------------------------------------
+
+
+def seed_state_bytes(plan: Plan, env_params: Any, obs: Any = None) -> tuple[int, int]:
+    """Bytes of one seed's device state and of its replay buffer, from shapes alone."""
+    hyper = Hyper.from_config(plan.config)
+    first_obs = jnp.zeros((plan.config.num_envs, *plan.obs_shape), plan.obs_dtype)
+    shapes = jax.eval_shape(
+        lambda: init_state(plan, jnp.int32(0), hyper, first_obs, env_params, None, plan.num_evals)
+    )
+    total = sum(math.prod(x.shape) * x.dtype.itemsize for x in jax.tree.leaves(shapes))
+    buffer = sum(math.prod(x.shape) * x.dtype.itemsize for x in jax.tree.leaves(shapes.buffer))
+    return total, buffer
+
+
+def batch_bytes(plan: Plan) -> int:
+    """Bytes one update of a seed touches: the sampled batch (observations and next
+    observations) and the network's activations over it (online forward and backward,
+    target forward), float32."""
+    c = plan.config
+    obs = math.prod(plan.obs_shape)
+    stored = 2 * obs * jnp.dtype(plan.obs_dtype).itemsize + 2 * 4 * obs
+    units = sum(c.net_arch) + plan.num_actions
+    if len(plan.obs_shape) == 3:
+        height, width, channels = plan.obs_shape
+        for out_channels in c.cnn_channels:
+            height, width = -(-height // 2), -(-width // 2)
+            units += height * width * (out_channels + 9 * channels)  # output and patches
+            channels = out_channels
+    return plan.batch_size * (stored + 4 * 4 * units)
+
+
+def available_memory(device: jax.Device) -> tuple[int | None, str]:
+    """Bytes this process can still allocate on ``device``, and what limits it."""
+    if device.platform != "cpu":
+        stats = device.memory_stats() or {}
+        limit = stats.get("bytes_limit")
+        if not limit:
+            return None, ""
+        return int(limit - stats.get("bytes_in_use", 0)), f"{device.platform} memory"
+    limits: list[tuple[int, str]] = []
+    try:
+        limits.append((os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"), "free RAM"))
+    except (ValueError, OSError):
+        pass
+    limits += _process_limits()
+    return min(limits) if limits else (None, "")
+
+
+def _process_limits() -> list[tuple[int, str]]:
+    import resource
+
+    out = []
+    soft, _ = resource.getrlimit(resource.RLIMIT_AS)
+    if soft != resource.RLIM_INFINITY:
+        out.append((max(0, soft - _resident_bytes()), "the address-space limit (ulimit -v)"))
+    for path, used_path in (
+        ("/sys/fs/cgroup/memory.max", "/sys/fs/cgroup/memory.current"),
+        (
+            "/sys/fs/cgroup/memory/memory.limit_in_bytes",
+            "/sys/fs/cgroup/memory/memory.usage_in_bytes",
+        ),
+    ):
+        try:
+            limit_text = open(path).read().strip()
+            used = int(open(used_path).read().strip())
+        except (OSError, ValueError):
+            continue
+        if limit_text.isdigit() and int(limit_text) < 2**60:
+            out.append((max(0, int(limit_text) - used), "the cgroup memory limit"))
+        break
+    return out
+
+
+def _resident_bytes() -> int:
+    """The process's current virtual size (what RLIMIT_AS counts)."""
+    try:
+        with open("/proc/self/statm") as handle:
+            return int(handle.read().split()[0]) * os.sysconf("SC_PAGE_SIZE")
+    except (OSError, ValueError):
+        return 0
+
+
+def check_memory(
+    plan: Plan, num_seeds: int, env_params: Any, device: jax.Device, num_places: int = 1
+) -> None:
+    """Refuse a run whose device state would not fit, naming the setting to lower.
+
+    ``num_places``: how many devices with their own memory share the seeds (CPU devices
+    share the host's memory: 1)."""
+    per_seed, buffer = seed_state_bytes(plan, env_params)
+    group = min(plan.config.seed_group_size, num_seeds)
+    needed = per_seed * num_seeds / num_places + batch_bytes(plan) * group
+    available, what = available_memory(device)
+    if available is None or needed * 1.25 <= available:
+        return
+    raise MemoryError(
+        f"this run needs about {needed / 2**30:.2f} GiB per device ({num_seeds} seeds × "
+        f"{per_seed / 2**20:.1f} MiB, of which the replay buffer is {buffer / 2**20:.1f} MiB "
+        f"per seed, plus batches of {plan.batch_size}) but {available / 2**30:.2f} GiB is "
+        f"available ({what}): lower buffer_size, batch_size, the number of seeds or num_envs"
+    )

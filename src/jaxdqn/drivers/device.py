@@ -1,0 +1,519 @@
+"""The device driver: pure-JAX environments stepped inside the jitted, vmapped run.
+
+Seeds run in groups of ``config.seed_group_size``: ``vmap`` inside a group, ``lax.map`` over
+the groups of a device, one program per device. The per-device batch is always one group, so
+a seed's floating-point results do not depend on how many seeds or devices there are. The
+host runs one ``lax.scan`` chunk after another, reading each chunk's logs, drawing progress
+and checkpointing while the device already runs the next.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from jax.sharding import Mesh, NamedSharding
+from jax.sharding import PartitionSpec as P
+
+from jaxdqn.agents.dqn import Hyper
+from jaxdqn.config import DQNConfig
+from jaxdqn.drivers.common import (
+    History,
+    Progress,
+    check_memory,
+    hyper_rows,
+    log_every,
+    make_result,
+    pad_index,
+    say_padding,
+)
+from jaxdqn.learner import (
+    STREAM_EVAL,
+    Plan,
+    SeedState,
+    StepLog,
+    Transition,
+    act,
+    init_keys,
+    init_state,
+    make_plan,
+    seed_key,
+    step_keys,
+    train_step,
+)
+from jaxdqn.results import TrainResult
+
+# --------------------------------------------------------------------------------------------
+# One seed
+# --------------------------------------------------------------------------------------------
+
+
+def init_seed(plan: Plan, seed: jax.Array, hyper: Hyper, env_params: Any) -> SeedState:
+    """A seed's initial state: its network, optimizer, environments and empty buffer."""
+    _, key_env = init_keys(plan, seed)
+    obs, env_state = jax.vmap(plan.env.reset, in_axes=(0, None))(
+        jax.random.split(key_env, plan.config.num_envs), env_params
+    )
+    return init_state(plan, seed, hyper, obs, env_params, env_state, plan.num_evals)
+
+
+def greedy_returns(
+    plan: Plan, params: Any, env_params: Any, key: jax.Array, episodes: int
+) -> jax.Array:
+    """Undiscounted returns ``[episodes]`` of the greedy policy, one episode per copy."""
+    apply_fn = plan.network.apply
+    env = plan.env
+    key_reset, key_steps = jax.random.split(key)
+    obs, env_state = jax.vmap(env.reset, in_axes=(0, None))(
+        jax.random.split(key_reset, episodes), env_params
+    )
+
+    def step(carry, step_key):
+        obs, env_state, total, running = carry
+        action = apply_fn(params, obs).argmax(axis=-1)
+        obs, env_state, reward, terminated, truncated, _ = jax.vmap(
+            env.step, in_axes=(0, 0, 0, None)
+        )(jax.random.split(step_key, episodes), env_state, action, env_params)
+        total = total + jnp.where(running, reward, 0.0)
+        running = running & ~(terminated | truncated)
+        return (obs, env_state, total, running), None
+
+    init = (obs, env_state, jnp.zeros((episodes,)), jnp.ones((episodes,), bool))
+    (_, _, total, _), _ = jax.lax.scan(step, init, jax.random.split(key_steps, plan.eval_steps))
+    return total
+
+
+def iteration(plan: Plan, state: SeedState, t: jax.Array) -> tuple[SeedState, StepLog]:
+    """One vector-environment step of one seed; ``t`` is unbatched."""
+    c = plan.config
+    # ACT
+    action, eps = act(plan, state, t)
+    # STEP THE ENVIRONMENTS
+    next_obs, env_state, reward, terminated, truncated, info = jax.vmap(
+        plan.env.step, in_axes=(0, 0, 0, None)
+    )(
+        jax.random.split(step_keys(plan, state.seed, t).env, c.num_envs),
+        state.env_state,
+        action,
+        state.env_params,
+    )
+    terminated = jnp.asarray(terminated, bool)
+    truncated = jnp.asarray(truncated, bool) & ~terminated
+    log_return = state.episode_return + reward
+    log_length = state.episode_length + 1
+    # STORE, LEARN, UPDATE THE TARGET
+    step = Transition(next_obs, info["final_observation"], reward, terminated, truncated)
+    state, loss, q_mean = train_step(plan, state.replace(env_state=env_state), t, action, step)
+    log = StepLog(terminated | truncated, log_return, log_length, loss, q_mean, eps)
+    # EVALUATE
+    if plan.eval_every:
+
+        def evaluate_now(s):
+            index = (t + 1) // plan.eval_every - 1
+            key_eval = jax.random.fold_in(seed_key(plan, s.seed, STREAM_EVAL), index)
+            returns = greedy_returns(plan, s.params, s.env_params, key_eval, c.eval_episodes)
+            return s.replace(eval_returns=s.eval_returns.at[index].set(returns))
+
+        state = jax.lax.cond((t + 1) % plan.eval_every == 0, evaluate_now, lambda s: s, state)
+    return state, log
+
+
+def _group_chunk(plan: Plan, length: int) -> Callable:
+    """``(state [G], t0) -> (state, logs [L, G, ...])``: ``length`` steps of one group."""
+
+    def run(group_state, t0):
+        def body(carry, _):
+            t, s = carry
+            s, log = jax.vmap(lambda x: iteration(plan, x, t))(s)
+            return (t + 1, s), log
+
+        (_, group_state), logs = jax.lax.scan(body, (t0, group_state), None, length=length)
+        return group_state, logs
+
+    return run
+
+
+# --------------------------------------------------------------------------------------------
+# Many seeds over a mesh of devices
+# --------------------------------------------------------------------------------------------
+
+
+class DeviceRunner:
+    """Compiled pieces of one run over a mesh of devices.
+
+    State arrays carry a leading axis of groups ``[num_groups, G, ...]``, laid out as global
+    arrays with ``NamedSharding(mesh, P("seeds"))``: each device holds a contiguous block of
+    groups, maps over them and vmaps within each. Each device runs the single-device program
+    on its own block, dispatched from one thread per device, rather than one SPMD program
+    (whose fusion differs in the last bit): a seed's numbers do not depend on the device
+    count. Under ``jax.distributed`` each process drives its own devices.
+    """
+
+    def __init__(self, plan: Plan, mesh: Mesh):
+        self.plan = plan
+        self.mesh = mesh
+        self.sharding = NamedSharding(mesh, P("seeds"))
+        self.devices = [
+            d for d in mesh.devices.reshape(-1) if d.process_index == jax.process_index()
+        ]
+        self._chunks: dict[int, Callable] = {}
+
+        def init_groups(seeds, hyper, env_params):
+            per_group = jax.vmap(lambda s, h, e: init_seed(plan, s, h, e))
+            return jax.lax.map(lambda args: per_group(*args), (seeds, hyper, env_params))
+
+        self._init = jax.jit(init_groups)
+
+    def local_blocks(self, tree: Any) -> list[Any]:
+        """A global (sharded) pytree as one pytree per local device."""
+        leaves, treedef = jax.tree.flatten(tree)
+        blocks: list[list[jax.Array]] = [[] for _ in self.devices]
+        for leaf in leaves:
+            shards = {shard.device: shard.data for shard in leaf.addressable_shards}
+            for i, device in enumerate(self.devices):
+                blocks[i].append(shards[device])
+        return [jax.tree.unflatten(treedef, block) for block in blocks]
+
+    def global_array(self, blocks: list[Any]) -> Any:
+        """Per-device pytrees back into global arrays sharded over the mesh."""
+        treedef = jax.tree.structure(blocks[0])
+        per_device = [jax.tree.leaves(block) for block in blocks]
+        num_blocks = self.mesh.devices.size
+        leaves = []
+        for parts in zip(*per_device, strict=True):
+            shape = (parts[0].shape[0] * num_blocks, *parts[0].shape[1:])
+            leaves.append(
+                jax.make_array_from_single_device_arrays(shape, self.sharding, list(parts))
+            )
+        return jax.tree.unflatten(treedef, leaves)
+
+    def _on_each_device(self, fn: Callable, blocks: list[tuple]) -> list[Any]:
+        if len(blocks) == 1:
+            return [fn(*blocks[0])]
+        with ThreadPoolExecutor(len(blocks)) as pool:
+            return list(pool.map(lambda args: fn(*args), blocks))
+
+    def put(self, tree: Any) -> Any:
+        """Host arrays ``[num_groups, ...]`` (the same in every process) onto the mesh."""
+        if jax.process_count() == 1:
+            return jax.device_put(tree, self.sharding)
+
+        def place(x):
+            x = np.asarray(x)
+            return jax.make_array_from_callback(x.shape, self.sharding, lambda index: x[index])
+
+        return jax.tree.map(place, tree)
+
+    def init(self, seeds: np.ndarray, hyper: Hyper, env_params: Any) -> SeedState:
+        blocks = self.local_blocks(self.put((seeds, hyper, env_params)))
+        return self.global_array(self._on_each_device(self._init, [tuple(b) for b in blocks]))
+
+    def abstract_state(self, seeds: np.ndarray, hyper: Hyper, env_params: Any) -> Any:
+        """Shapes and dtypes of the global state ``init`` would make."""
+        per_device = len(seeds) // self.mesh.devices.size
+        cut = jax.tree.map(lambda x: np.asarray(x)[:per_device], (seeds, hyper, env_params))
+        shapes = jax.eval_shape(self._init, *cut)
+        scale = self.mesh.devices.size
+        return jax.tree.map(
+            lambda x: jax.ShapeDtypeStruct((x.shape[0] * scale, *x.shape[1:]), x.dtype), shapes
+        )
+
+    def run_chunk(
+        self, state: SeedState, t0: int, length: int
+    ) -> tuple[SeedState, StepLog, jax.Array]:
+        """``length`` steps from step ``t0`` on every device; the old state is donated.
+
+        Returns at once (JAX dispatches asynchronously): the new state, the chunk's logs and
+        a copy of ``state.diverged`` that the next chunk's donation leaves readable.
+        """
+        if length not in self._chunks:
+            group_run = _group_chunk(self.plan, length)
+
+            def run_groups(block, t):
+                block, logs = jax.lax.map(lambda g: group_run(g, t), block)
+                return block, logs, block.diverged
+
+            self._chunks[length] = jax.jit(run_groups, donate_argnums=0)
+        fn = self._chunks[length]
+        blocks = self.local_blocks(state)
+        outs = self._on_each_device(
+            fn,
+            [
+                (block, jax.device_put(jnp.int32(t0), device))
+                for block, device in zip(blocks, self.devices, strict=True)
+            ],
+        )
+        new_state = self.global_array([o[0] for o in outs])
+        logs = self.global_array([o[1] for o in outs])
+        diverged = self.global_array([o[2] for o in outs])
+        return new_state, logs, diverged
+
+
+def to_host(tree: Any) -> Any:
+    """Global arrays as numpy on this host; under ``jax.distributed`` every process gathers
+    every shard (a collective: all processes call it at the same point of the loop)."""
+    if jax.process_count() == 1:
+        return jax.device_get(tree)
+    from jax.experimental import multihost_utils
+
+    return jax.tree.map(
+        lambda x: np.asarray(multihost_utils.process_allgather(x, tiled=True)), tree
+    )
+
+
+def chunk_length(iterations: int, target: int) -> int:
+    """A chunk length near ``target`` that divides ``iterations`` (one compilation)."""
+    target = max(1, min(target, iterations))
+    for length in range(target, max(target // 4, 1) - 1, -1):
+        if iterations % length == 0:
+            return length
+    return target
+
+
+def _grouped(tree: Any, group: int) -> Any:
+    return jax.tree.map(lambda x: np.asarray(x).reshape((-1, group, *np.shape(x)[1:])), tree)
+
+
+def _ungrouped(tree: Any, count: int) -> Any:
+    def flat(x):
+        x = np.asarray(x)
+        return x.reshape((x.shape[0] * x.shape[1], *x.shape[2:]))[:count]
+
+    return jax.tree.map(flat, tree)
+
+
+def _logs_to_seeds(logs: StepLog, num_seeds: int) -> StepLog:
+    """``[groups, L, G, ...]`` device logs to ``[S, L, ...]``."""
+
+    def reorder(x):
+        x = np.asarray(x)
+        x = np.moveaxis(x, 2, 1)  # [groups, G, L, ...]
+        return x.reshape((-1, *x.shape[2:]))[:num_seeds]
+
+    return jax.tree.map(reorder, logs)
+
+
+def device_mesh(devices: Sequence[jax.Device] | None, num_groups: int) -> Mesh:
+    """A 1-D mesh ``("seeds",)`` of ``devices`` (default: all), never more devices than
+    seed groups (a device would only compute padding)."""
+    devices = list(jax.devices() if devices is None else devices)
+    if not devices:
+        raise ValueError("devices must not be empty")
+    if len(devices) > num_groups and jax.process_count() == 1:
+        devices = devices[:num_groups]
+    return Mesh(np.asarray(devices), ("seeds",))
+
+
+# --------------------------------------------------------------------------------------------
+# The run
+# --------------------------------------------------------------------------------------------
+
+
+class _Setup:
+    """Everything ``train_device`` computes before its first chunk."""
+
+    def __init__(self, config, environment, env_params, seeds, hyper_overrides, devices):
+        num_seeds = len(seeds)
+        group = config.seed_group_size
+        self.plan = make_plan(config, environment, env_params)
+        self.mesh = device_mesh(devices, -(-num_seeds // group))
+        index = pad_index(num_seeds, group * self.mesh.devices.size)
+        say_padding(
+            num_seeds, len(index), f"groups of {group} × {self.mesh.devices.size} device(s)"
+        )
+        self.hyper_values = hyper_rows(config, num_seeds, hyper_overrides)
+        hyper = Hyper(**{k: v[index] for k, v in self.hyper_values.items()})
+        per_seed_env = jax.tree.map(
+            lambda x: np.broadcast_to(np.asarray(x), (len(index), *np.shape(x))), env_params
+        )
+        device = self.mesh.devices.flat[0]
+        places = 1 if device.platform == "cpu" else self.mesh.devices.size
+        check_memory(self.plan, len(index), env_params, device, places)
+        self.runner = DeviceRunner(self.plan, self.mesh)
+        self.grouped_args = _grouped((seeds[index].astype(np.int32), hyper, per_seed_env), group)
+
+
+def train_device(
+    config: DQNConfig,
+    env_id: str,
+    environment: Any,
+    env_params: Any,
+    seeds: np.ndarray,
+    hyper_overrides: dict[str, np.ndarray] | None = None,
+    *,
+    env_identity: dict[str, Any] | None = None,
+    devices: Sequence[jax.Device] | None = None,
+    chunk_steps: int | None = None,
+    log_interval: int | None = None,
+    progress: bool = True,
+    checkpoint_dir: Any = None,
+    resume: bool = False,
+    callback: Callable[[int], None] | None = None,
+) -> TrainResult:
+    """Train one DQN per row of ``seeds`` on a pure-JAX environment (see ``jaxdqn.train``).
+
+    ``env_identity``: what a checkpoint records of the environment, so that a resume refuses
+    changed environment parameters."""
+    setup = _Setup(config, environment, env_params, seeds, hyper_overrides, devices)
+    setup.env_identity = env_identity
+    iterations = config.num_iterations
+    default_chunk = max(1, iterations // 20)
+    length = chunk_length(
+        iterations, default_chunk if chunk_steps is None else max(1, chunk_steps // config.num_envs)
+    )
+    history = History(len(seeds), iterations, log_every(config, log_interval), config.num_envs)
+    state, t = _initial_state(setup, history, env_id, seeds, checkpoint_dir, resume)
+    bar = Progress(
+        config.total_timesteps,
+        len(seeds),
+        progress and jax.process_index() == 0,
+        start_step=t * config.num_envs,
+    )
+    wall_start = time.perf_counter()
+    try:
+        state = _run_chunks(
+            setup, state, t, length, history, bar, env_id, seeds, checkpoint_dir, callback
+        )
+    finally:
+        bar.close()
+    wall_time = time.perf_counter() - wall_start
+    final = _ungrouped(
+        to_host(
+            {
+                "params": state.params,
+                "eval_returns": state.eval_returns,
+                "diverged": state.diverged,
+                "diverged_step": state.diverged_step,
+            }
+        ),
+        len(seeds),
+    )
+    return make_result(
+        env_id=env_id,
+        plan=setup.plan,
+        seeds=seeds,
+        history=history,
+        final=final,
+        eval_returns=final["eval_returns"],
+        hyperparams=setup.hyper_values,
+        wall_time=wall_time,
+    )
+
+
+def _initial_state(setup, history, env_id, seeds, checkpoint_dir, resume):
+    """The state to start from and its step: restored from the latest checkpoint when
+    resuming, else fresh."""
+    from jaxdqn import checkpoint as ckpt  # local: orbax is slow to import
+
+    if checkpoint_dir is not None and resume:
+        abstract = setup.runner.abstract_state(*setup.grouped_args)
+        restored = ckpt.restore(
+            checkpoint_dir,
+            setup.plan.config,
+            env_id,
+            seeds,
+            abstract,
+            max_step=setup.plan.config.num_iterations,
+            env_identity=setup.env_identity,
+        )
+        if restored is not None:
+            state, t, history_data = restored
+            history.restore(history_data)
+            return setup.runner.put(state), t
+    return setup.runner.init(*setup.grouped_args), 0
+
+
+def _run_chunks(setup, state, t, length, history, bar, env_id, seeds, checkpoint_dir, callback):
+    """Run the chunks from step ``t`` to the end, reading each chunk's logs while the next
+    runs. A chunk's state donates the previous one, so a checkpoint copies the state to the
+    host before the next chunk is dispatched."""
+    from jaxdqn import checkpoint as ckpt
+
+    runner, config = setup.runner, setup.plan.config
+    iterations, num_seeds = config.num_iterations, len(seeds)
+
+    def dispatch(state: SeedState, t0: int) -> tuple | None:
+        if t0 >= iterations:
+            return None
+        steps = min(length, iterations - t0)
+        return (t0, t0 + steps, *runner.run_chunk(state, t0, steps))
+
+    pending = dispatch(state, t)
+    try:
+        while pending is not None:
+            t0, t, state, logs, diverged_now = pending
+            host_state = None
+            interrupted = False
+            try:
+                if checkpoint_dir is not None:
+                    # Under jax.distributed every process gathers (a collective) and
+                    # process 0 writes: the checkpoint directory must be shared.
+                    host_state = to_host(state)
+                pending = dispatch(state, t)
+                host_logs, diverged = to_host((logs, diverged_now))
+            except KeyboardInterrupt:
+                interrupted = True
+                if checkpoint_dir is not None and host_state is None:
+                    host_state = to_host(state)  # not donated yet: the interrupt came first
+                host_logs, diverged = to_host((logs, diverged_now))
+            history.add(_logs_to_seeds(host_logs, num_seeds), t0)
+            num_diverged = int(np.asarray(diverged).reshape(-1)[:num_seeds].sum())
+            bar.update(t * config.num_envs, history.recent_return(), num_diverged)
+            if host_state is not None and jax.process_index() == 0:
+                ckpt.save(
+                    checkpoint_dir,
+                    host_state,
+                    t,
+                    history.state(),
+                    config,
+                    env_id,
+                    seeds,
+                    env_identity=setup.env_identity,
+                )
+            if interrupted:
+                raise KeyboardInterrupt
+            if callback is not None:
+                callback(t * config.num_envs)
+    except KeyboardInterrupt:
+        bar.close()
+        where = f"; resume with resume=True from {checkpoint_dir}" if checkpoint_dir else ""
+        print(f"jaxdqn: interrupted at step {t * config.num_envs:,}{where}", file=sys.stderr)
+        raise
+    return state
+
+
+# --------------------------------------------------------------------------------------------
+# Evaluation
+# --------------------------------------------------------------------------------------------
+
+
+def evaluate_device(
+    result: TrainResult, environment: Any, env_params: Any, episodes: int, seed_offset: int
+) -> np.ndarray:
+    """Greedy returns ``[seeds, episodes]`` of every seed's final network."""
+    plan = make_plan(result.config, environment, env_params)
+    if not plan.eval_steps:
+        raise ValueError("evaluation needs an environment with max_steps_in_episode")
+
+    @jax.jit
+    def run(params, seeds):
+        def one(p, s):
+            key = jax.random.fold_in(seed_key(plan, s, STREAM_EVAL), 2**30 + seed_offset)
+            return greedy_returns(plan, p, env_params, key, episodes)
+
+        return jax.vmap(one)(params, seeds)
+
+    return np.asarray(run(result.params, jnp.asarray(result.seeds, jnp.int32)))
+
+
+def q_values_device(result: TrainResult, obs: Any, environment: Any, env_params: Any):
+    """Every seed's final ``Q(obs)``: ``obs [..., *obs_shape] -> [S, ..., num_actions]``."""
+    plan = make_plan(result.config, environment, env_params)
+    fn = jax.jit(jax.vmap(plan.network.apply, in_axes=(0, None)))
+    return np.asarray(fn(result.params, jnp.asarray(obs)))

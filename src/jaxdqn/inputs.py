@@ -1,0 +1,85 @@
+"""Small validators for what a caller hands the API: environments, seeds, devices, counts."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import Any
+
+import jax
+import numpy as np
+
+from jaxdqn.envs import make as make_env
+
+
+def resolve_env(env: Any) -> tuple[str, Any, Any]:
+    """``(env_id, env, params)`` from an id, an ``(env, params)`` pair or a gymnax-style env."""
+    if isinstance(env, str):
+        environment, params = make_env(env)
+        return env, environment, params
+    if isinstance(env, tuple) and len(env) == 2:
+        environment, params = env
+    elif hasattr(env, "step") and hasattr(env, "reset") and hasattr(env, "default_params"):
+        environment, params = env, env.default_params
+    else:
+        raise ValueError(
+            f"env must be an environment id, an (env, params) pair or an environment, got {env!r}"
+        )
+    for method in ("reset", "step", "num_actions", "observation_space"):
+        if not hasattr(environment, method):
+            raise ValueError(f"env {environment!r} lacks {method!r}: not a gymnax-protocol env")
+    name = getattr(environment, "id", "") or getattr(
+        environment, "name", type(environment).__name__
+    )
+    return str(name), environment, params
+
+
+def resolve_seeds(seeds: int | Sequence[int]) -> np.ndarray:
+    """Seeds ``[S]`` (int64) from a count (``0 .. n-1``) or a list of distinct ints."""
+    if isinstance(seeds, bool):
+        raise ValueError(f"seeds must be a positive count or a list of ints, got {seeds!r}")
+    if isinstance(seeds, int | np.integer):
+        if not 1 <= seeds < 2**31:
+            raise ValueError(f"seeds must be a count in [1, 2**31), got {seeds}")
+        return np.arange(int(seeds), dtype=np.int64)
+    if not isinstance(seeds, Sequence | np.ndarray):
+        raise ValueError(
+            f"seeds must be a positive count or a list of ints, got {seeds!r} "
+            f"({type(seeds).__name__})"
+        )
+    values = list(seeds)
+    if not values or not all(
+        isinstance(s, int | np.integer) and not isinstance(s, bool) for s in values
+    ):
+        raise ValueError(
+            f"seeds must be a positive count or a non-empty list of ints, got {seeds!r}"
+        )
+    if any(s < 0 or s >= 2**31 for s in values):
+        raise ValueError(f"seeds must lie in [0, 2**31), got {values}")
+    if len(set(values)) != len(values):
+        raise ValueError(f"seeds must be distinct (a repeated seed is the same run), got {values}")
+    return np.asarray(values, dtype=np.int64)
+
+
+def check_devices(devices: Any) -> list[jax.Device] | None:
+    """``None`` (all local devices) or a non-empty list of ``jax.Device``."""
+    if devices is None:
+        return None
+    if not isinstance(devices, Sequence) or isinstance(devices, str):
+        raise ValueError(f"devices must be a list of jax.Device, got {devices!r}")
+    devices = list(devices)
+    if not devices or not all(isinstance(d, jax.Device) for d in devices):
+        raise ValueError(
+            f"devices must be a non-empty list of jax.Device (e.g. jax.devices()[:2]), "
+            f"got {devices!r}"
+        )
+    return devices
+
+
+def check_count(name: str, value: Any, minimum: int = 1, allow_none: bool = True) -> None:
+    """Refuse ``value`` unless it is an int ``>= minimum`` below 2**31 (or None)."""
+    if value is None and allow_none:
+        return
+    if isinstance(value, bool) or not isinstance(value, int | np.integer):
+        raise ValueError(f"{name} must be an int, got {value!r}")
+    if not minimum <= value < 2**31:
+        raise ValueError(f"{name} must be an int in [{minimum}, 2**31), got {value}")

@@ -1,0 +1,350 @@
+"""One seed's DQN learner: pure functions of a per-seed state, written once for every driver.
+
+A step ``t`` of a seed is ``act`` (ε-greedy or Boltzmann actions), the environment (stepped
+by the driver: on the device, or on the host), then ``train_step``: ``store`` the transition,
+``learn`` when ``should_learn(t)``, ``update_target`` when ``should_update_target(t)``. Every
+random draw of step ``t`` comes from ``step_keys(plan, seed, t)``; ``t`` is unbatched, so the
+schedule decisions stay real branches under ``vmap``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any, NamedTuple
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from flax import struct
+
+from jaxdqn.agents import buffer as replay
+from jaxdqn.agents.dqn import Hyper, dqn_loss, epsilon, make_optimizer, select_actions
+from jaxdqn.agents.networks import QNetwork, q_network
+from jaxdqn.config import DQNConfig
+
+PRNG_IMPLS = {"threefry": "threefry2x32", "rbg": "rbg", "unsafe_rbg": "unsafe_rbg"}
+# Independent random streams derived from a seed's key.
+STREAM_INIT, STREAM_STEP, STREAM_EVAL = 0, 1, 2
+
+
+@struct.dataclass
+class SeedState:
+    """Everything one seed carries from step to step (a leading seed axis when batched)."""
+
+    seed: jax.Array  # int32
+    hyper: Hyper
+    env_params: Any
+    params: Any
+    target_params: Any
+    opt_state: Any
+    env_state: Any  # [E]
+    obs: jax.Array  # [E, *obs_shape]
+    buffer: replay.ReplayBuffer
+    episode_return: jax.Array  # [E] return of the running episode
+    episode_length: jax.Array  # [E]
+    episodes_done: jax.Array  # int32, summed over copies (for ε decay)
+    num_updates: jax.Array  # int32
+    diverged: jax.Array  # bool
+    diverged_step: jax.Array  # int32 environment step, -1 while finite
+    eval_returns: jax.Array  # [num_evals, eval_episodes]
+
+
+@struct.dataclass
+class StepLog:
+    """What one step reports to the host (``nan`` where nothing happened)."""
+
+    done: jax.Array  # [E] bool: an episode ended at this step
+    episode_return: jax.Array  # [E] its return (valid where done)
+    episode_length: jax.Array  # [E]
+    loss: jax.Array  # mean loss of this step's updates, nan if none
+    q_mean: jax.Array
+    epsilon: jax.Array
+
+
+@struct.dataclass
+class Transition:
+    """One environment step of one seed's ``E`` copies."""
+
+    next_obs: jax.Array  # [E, ...] observation the next action is taken in (after a reset)
+    final_obs: jax.Array  # [E, ...] observation the step reached (before a reset)
+    reward: jax.Array  # [E] float32
+    terminated: jax.Array  # [E] bool
+    truncated: jax.Array  # [E] bool
+
+
+class StepKeys(NamedTuple):
+    act: jax.Array
+    env: jax.Array
+    learn: jax.Array
+
+
+# --------------------------------------------------------------------------------------------
+# The plan: everything static about a run
+# --------------------------------------------------------------------------------------------
+
+
+@dataclasses.dataclass(frozen=True)
+class Plan:
+    config: DQNConfig
+    env: Any
+    obs_shape: tuple[int, ...]
+    obs_dtype: Any
+    num_actions: int
+    rows: int  # replay ring rows per copy
+    slots: int  # final-observation slots per copy
+    batch_size: int  # transitions per update
+    train_every: int  # iterations
+    target_every: int  # iterations
+    eval_every: int  # iterations (0: never inside the loop)
+    num_evals: int
+    eval_steps: int  # steps per evaluation episode
+
+    @property
+    def network(self) -> QNetwork:
+        return q_network(self.config, self.num_actions, image=len(self.obs_shape) == 3)
+
+
+def time_limit(env_params: Any) -> int | None:
+    """The environment's episode step limit (``max_steps_in_episode``), if it has one."""
+    limit = getattr(env_params, "max_steps_in_episode", None)
+    if limit is None:
+        return None
+    return int(np.min(np.asarray(limit)))
+
+
+def make_plan(config: DQNConfig, env: Any, env_params: Any) -> Plan:
+    space = env.observation_space(env_params)
+    obs_shape = tuple(int(s) for s in space.shape)
+    if len(obs_shape) not in (1, 3):
+        raise ValueError(
+            f"observation shape {obs_shape}: jaxdqn takes vectors [D] or images [H, W, C]"
+        )
+    iterations = config.num_iterations
+    limit = time_limit(env_params)
+    if config.replay:
+        capacity = min(config.buffer_size, config.total_timesteps)
+        batch_size = config.batch_size
+    else:
+        # "ER off": a buffer the size of one batch, trained on whole.
+        capacity = config.batch_size
+        batch_size = -(-config.batch_size // config.num_envs) * config.num_envs
+    rows = replay.buffer_rows(capacity, config.num_envs, config.n_steps)
+    eval_every = config.eval_freq // config.num_envs if config.eval_freq else 0
+    if config.eval_freq and eval_every < 1:
+        raise ValueError(
+            f"DQNConfig.eval_freq={config.eval_freq} is below num_envs={config.num_envs}"
+        )
+    if eval_every and limit is None:
+        raise ValueError("in-loop evaluation needs an environment with max_steps_in_episode")
+    return Plan(
+        config=config,
+        env=env,
+        obs_shape=obs_shape,
+        obs_dtype=jnp.dtype(space.dtype),
+        num_actions=int(env.num_actions),
+        rows=rows,
+        slots=replay.final_slots(rows, limit),
+        batch_size=batch_size,
+        train_every=max(config.train_freq, 1),
+        target_every=max(config.target_update_interval // config.num_envs, 1),
+        eval_every=eval_every,
+        num_evals=iterations // eval_every if eval_every else 0,
+        eval_steps=limit or 0,
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# Keys and the initial state
+# --------------------------------------------------------------------------------------------
+
+
+def seed_key(plan: Plan, seed: jax.Array, stream: int) -> jax.Array:
+    """The key of one of a seed's independent streams (``STREAM_*``)."""
+    key = jax.random.key(seed, impl=PRNG_IMPLS[plan.config.prng_impl])
+    return jax.random.fold_in(key, stream)
+
+
+def step_keys(plan: Plan, seed: jax.Array, t: jax.Array) -> StepKeys:
+    """The act / environment / learn keys of step ``t``: ``fold_in(key(seed), t)``, so
+    neither the chunking of a run nor a resume can change a number."""
+    key = jax.random.fold_in(seed_key(plan, seed, STREAM_STEP), t)
+    return StepKeys(*jax.random.split(key, 3))
+
+
+def init_keys(plan: Plan, seed: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The network-init and environment-reset keys of a seed."""
+    key_net, key_env = jax.random.split(seed_key(plan, seed, STREAM_INIT))
+    return key_net, key_env
+
+
+def init_state(
+    plan: Plan,
+    seed: jax.Array,
+    hyper: Hyper,
+    obs: jax.Array,
+    env_params: Any,
+    env_state: Any,
+    num_evals: int,
+) -> SeedState:
+    """A seed's state before its first step, given its environments' first observations
+    ``obs [E, ...]``: the network from the seed's init key, the optimizer, an empty buffer.
+    A host driver's environments live on the host: ``env_params``/``env_state`` are None."""
+    c = plan.config
+    key_net, _ = init_keys(plan, seed)
+    params = plan.network.init(key_net, jnp.zeros((1, *plan.obs_shape), plan.obs_dtype))
+    optimizer = make_optimizer(c, hyper.learning_rate, hyper.max_grad_norm)
+    return SeedState(
+        seed=jnp.asarray(seed, jnp.int32),
+        hyper=hyper,
+        env_params=env_params,
+        params=params,
+        target_params=params,
+        opt_state=optimizer.init(params),
+        env_state=env_state,
+        obs=obs,
+        buffer=replay.init(obs, plan.rows, plan.slots),
+        episode_return=jnp.zeros((c.num_envs,), jnp.float32),
+        episode_length=jnp.zeros((c.num_envs,), jnp.int32),
+        episodes_done=jnp.int32(0),
+        num_updates=jnp.int32(0),
+        diverged=jnp.bool_(False),
+        diverged_step=jnp.int32(-1),
+        eval_returns=jnp.full((num_evals, c.eval_episodes), jnp.nan, jnp.float32),
+    )
+
+
+# --------------------------------------------------------------------------------------------
+# The step
+# --------------------------------------------------------------------------------------------
+
+
+def act(plan: Plan, state: SeedState, t: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The actions ``[E]`` of step ``t`` and the ε (float32) they were chosen with."""
+    c = plan.config
+    eps = epsilon(c, state.hyper, t, state.episodes_done)
+    q = plan.network.apply(state.params, state.obs)
+    action = select_actions(c, state.hyper, step_keys(plan, state.seed, t).act, q, eps)
+    return action, jnp.asarray(eps, jnp.float32)
+
+
+def store(plan: Plan, state: SeedState, t: jax.Array, action, step: Transition) -> SeedState:
+    """Store transition ``t`` and count the episodes it ended."""
+    terminated = jnp.asarray(step.terminated, bool)
+    truncated = jnp.asarray(step.truncated, bool) & ~terminated
+    buffer = replay.add(
+        state.buffer, t, action, step.reward, terminated, truncated, step.next_obs, step.final_obs
+    )
+    done = terminated | truncated
+    return state.replace(
+        obs=step.next_obs,
+        buffer=buffer,
+        episode_return=jnp.where(done, 0.0, state.episode_return + step.reward),
+        episode_length=jnp.where(done, 0, state.episode_length + 1),
+        episodes_done=state.episodes_done + done.sum(dtype=jnp.int32),
+    )
+
+
+def should_learn(plan: Plan, t: jax.Array) -> jax.Array:
+    """Whether step ``t`` updates the network: past ``learning_starts``, every
+    ``train_freq`` steps, once the buffer can fill a batch. Depends on ``t`` alone."""
+    c = plan.config
+    enough = replay.num_sampleable(t, plan.rows, c.n_steps) >= (
+        1 if c.replay else plan.rows - c.n_steps
+    )
+    return ((t + 1) * c.num_envs > c.learning_starts) & ((t + 1) % plan.train_every == 0) & enough
+
+
+def gradient_update(
+    plan: Plan, params: Any, target_params: Any, opt_state: Any, batch: replay.Batch
+) -> tuple[Any, Any, jax.Array, jax.Array]:
+    """One optimizer step on ``batch``: the new params and optimizer state, the loss and the
+    mean Q."""
+    c = plan.config
+    (loss, q_mean), grads = jax.value_and_grad(dqn_loss, has_aux=True)(
+        params, target_params, batch, plan.network.apply, c
+    )
+    updates, new_opt_state = make_optimizer(c).update(grads, opt_state, params)
+    new_params = jax.tree.map(lambda p, u: p + u, params, updates)
+    return new_params, new_opt_state, loss, q_mean
+
+
+def learn(
+    plan: Plan, state: SeedState, key: jax.Array, t: jax.Array
+) -> tuple[SeedState, jax.Array, jax.Array]:
+    """``gradient_steps`` updates; a non-finite update freezes the seed and marks it diverged.
+    Returns the state, the mean loss and the mean Q."""
+    c = plan.config
+
+    def gradient_step(carry, step_key):
+        params, opt_state, diverged, diverged_step = carry
+        if c.replay:
+            batch = replay.sample(
+                state.buffer, step_key, t, plan.batch_size, c.n_steps, state.hyper.gamma
+            )
+        else:
+            batch = replay.latest(state.buffer, t, c.n_steps, state.hyper.gamma)
+        target_params = state.target_params if c.target_network else params
+        new_params, new_opt_state, loss, q_mean = gradient_update(
+            plan, params, target_params, opt_state, batch
+        )
+        finite = jnp.isfinite(loss) & all_finite(new_params)
+        keep = finite & ~diverged
+        params = _select(keep, new_params, params)
+        opt_state = _select(keep, new_opt_state, opt_state)
+        newly = ~finite & ~diverged
+        diverged_step = jnp.where(newly, (t + 1) * c.num_envs, diverged_step)
+        return (params, opt_state, diverged | ~finite, diverged_step), (loss, q_mean)
+
+    keys = jax.random.split(key, c.gradient_steps)
+    carry = (state.params, state.opt_state, state.diverged, state.diverged_step)
+    (params, opt_state, diverged, diverged_step), (loss, q_mean) = jax.lax.scan(
+        gradient_step, carry, keys
+    )
+    state = state.replace(
+        params=params,
+        opt_state=opt_state,
+        diverged=diverged,
+        diverged_step=diverged_step,
+        num_updates=state.num_updates + c.gradient_steps,
+    )
+    return state, loss.mean(), q_mean.mean()
+
+
+def should_update_target(plan: Plan, t: jax.Array) -> jax.Array:
+    return (t + 1) % plan.target_every == 0
+
+
+def update_target(state: SeedState) -> SeedState:
+    """``θ⁻ ← τθ + (1−τ)θ⁻`` (``τ = 1``: a hard copy)."""
+    tau = state.hyper.tau
+    target = jax.tree.map(
+        lambda p, q_: tau * p + (1.0 - tau) * q_, state.params, state.target_params
+    )
+    return state.replace(target_params=target)
+
+
+def train_step(
+    plan: Plan, state: SeedState, t: jax.Array, action: jax.Array, step: Transition
+) -> tuple[SeedState, jax.Array, jax.Array]:
+    """Everything after the environment step ``t``: store it, maybe learn, maybe update the
+    target. Returns the state, the loss and the mean Q (``nan`` where no update ran)."""
+    state = store(plan, state, t, action, step)
+    # Schedule decisions depend on t alone: real branches under vmap.
+    state, loss, q_mean = jax.lax.cond(
+        should_learn(plan, t),
+        lambda s: learn(plan, s, step_keys(plan, s.seed, t).learn, t),
+        lambda s: (s, jnp.float32(jnp.nan), jnp.float32(jnp.nan)),
+        state,
+    )
+    if plan.config.target_network:
+        state = jax.lax.cond(should_update_target(plan, t), update_target, lambda s: s, state)
+    return state, loss, q_mean
+
+
+def all_finite(tree: Any) -> jax.Array:
+    leaves = [jnp.all(jnp.isfinite(x)) for x in jax.tree.leaves(tree)]
+    return jnp.all(jnp.stack(leaves))
+
+
+def _select(pred: jax.Array, on_true: Any, on_false: Any) -> Any:
+    return jax.tree.map(lambda a, b: jnp.where(pred, a, b), on_true, on_false)
