@@ -96,7 +96,6 @@ def test_a_finished_run_is_not_overwritten(run_dir, capsys):
         (["train", "--seeds", "-3", "--out", "x"], "--seeds"),
         (["train", "--learning-rate", "-1", "--out", "x"], "learning_rate"),
         (["train", "--loss", "l7", "--out", "x"], "loss"),
-        (["experiment", "no-such-experiment", "--out", "x"], "unknown experiment"),
         (["experiment", "tank", "--seeds", "-2", "--out", "x"], "seeds"),
     ],
 )
@@ -104,6 +103,14 @@ def test_bad_cli_input_exits_nonzero_naming_it(argv, message, capsys, tmp_path, 
     monkeypatch.chdir(tmp_path)
     assert main(argv) == 2
     assert message in capsys.readouterr().err
+
+
+def test_an_unknown_experiment_is_refused_listing_the_choices(capsys):
+    with pytest.raises(SystemExit) as exit_info:
+        main(["experiment", "no-such-experiment", "--out", "x"])
+    assert exit_info.value.code == 2
+    err = capsys.readouterr().err
+    assert "no-such-experiment" in err and "acrobot-gym-vs-jax" in err
 
 
 def test_unknown_option_is_refused(capsys):

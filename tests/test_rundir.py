@@ -44,7 +44,9 @@ def _finished_run(directory):
     return directory
 
 
-def test_overwrite_refuses_a_directory_with_a_foreign_file_and_keeps_it(tmp_path, monkeypatch, capsys):
+def test_overwrite_refuses_a_directory_with_a_foreign_file_and_keeps_it(
+    tmp_path, monkeypatch, capsys
+):
     notes = tmp_path / "notes.txt"
     notes.write_text("x")
     monkeypatch.chdir(tmp_path)
@@ -58,7 +60,7 @@ def test_overwrite_refuses_a_directory_with_a_foreign_file_and_keeps_it(tmp_path
 def test_overwrite_refuses_a_jaxdqn_run_holding_a_user_file(tmp_path):
     run = _finished_run(tmp_path / "run")
     (run / "mine.txt").write_text("keep")
-    with pytest.raises(OutputError, match="mine.txt"):
+    with pytest.raises(OutputError, match=r"mine\.txt"):
         prepare_output(run, overwrite=True, resume=False, finished="manifest.json")
     assert (run / "mine.txt").read_text() == "keep"
 
@@ -120,7 +122,7 @@ def test_a_foreign_checkpoint_folder_is_not_an_interrupted_run(tmp_path, capsys)
 
 def test_resume_refuses_a_checkpoint_folder_without_latest_json(tmp_path):
     (tmp_path / "mine.bin").write_bytes(b"1")
-    with pytest.raises(ValueError, match="no latest.json"):
+    with pytest.raises(ValueError, match=r"no latest\.json"):
         ckpt.restore(tmp_path, None, "Tank-v0", [0], None, max_step=10)
 
 

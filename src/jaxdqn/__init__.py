@@ -1,21 +1,20 @@
 """jaxdqn: whole DQN training runs, jitted and vmapped over many seeds."""
 
-# First, before anything can start JAX's backend: one CPU device per core (see devices.py).
-from jaxdqn.devices import configure_cpu_devices, device_status
+# First, before anything can start JAX's backend: one CPU device per core, the unrolled
+# threefry and the compilation cache (process.py says what, and how to choose).
+from jaxdqn import process
 
-configure_cpu_devices()
-
-from jaxdqn.prng import unroll_threefry_on_cpu
-
-unroll_threefry_on_cpu()  # the same random bits, without the CPU's rolled loop (prng.py)
+process.apply_defaults()
 
 # ruff: noqa: E402
 
 from jaxdqn.agents.tabular import QLearningConfig, TabularResult, greedy_success, train_tabular
 from jaxdqn.api import evaluate, policy, q_values, seed_params, sweep, train, trained_env
 from jaxdqn.config import SWEEPABLE_FIELDS, DQNConfig
+from jaxdqn.devices import configure_cpu_devices, device_status
 from jaxdqn.envs import ENV_IDS, make
 from jaxdqn.envs.gym_adapter import GymnasiumEnv, JaxVectorEnv, register_gymnasium_envs
+from jaxdqn.process import configure
 from jaxdqn.results import TrainResult
 
 __version__ = "0.1.0"
@@ -32,6 +31,7 @@ __all__ = [
     "TabularResult",
     "TrainResult",
     "__version__",
+    "configure",
     "configure_cpu_devices",
     "device_status",
     "evaluate",

@@ -18,6 +18,7 @@ from typing import Any
 import jax
 import numpy as np
 
+from jaxdqn import process
 from jaxdqn.config import SWEEPABLE_FIELDS, DQNConfig
 from jaxdqn.drivers import device, host
 from jaxdqn.envs import record as env_record
@@ -41,6 +42,8 @@ def train(
     checkpoint_dir: str | os.PathLike | None = None,
     resume: bool = False,
     callback: Callable[[int], None] | None = None,
+    tensorboard: str | os.PathLike | None = None,
+    tensorboard_per_seed: bool = False,
 ) -> TrainResult:
     """Train one DQN per seed, all seeds in one jitted computation.
 
@@ -58,6 +61,8 @@ def train(
       checkpoint_dir: save an orbax checkpoint after every chunk there; with ``resume``,
         continue from the latest one (bit-identical to an uninterrupted run).
       callback: called with the environment step count after every chunk.
+      tensorboard: write live TensorBoard scalars into a new run folder ``DQN_<n>`` there
+        (``tblog.py``); ``tensorboard_per_seed`` adds every seed's own.
     """
     return _train_rows(
         config,
@@ -71,6 +76,8 @@ def train(
         checkpoint_dir=checkpoint_dir,
         resume=resume,
         callback=callback,
+        tensorboard=tensorboard,
+        tensorboard_per_seed=tensorboard_per_seed,
     )
 
 
@@ -87,14 +94,58 @@ def _train_rows(
     checkpoint_dir: str | os.PathLike | None,
     resume: bool,
     callback: Callable[[int], None] | None,
+    tensorboard: str | os.PathLike | None = None,
+    tensorboard_per_seed: bool = False,
 ) -> TrainResult:
     """``train`` for rows ``seed_values`` (a sweep repeats seeds across grid points) with
     per-row hyperparameters ``hyper_overrides``."""
+    process.check()
     if not isinstance(config, DQNConfig):
         raise ValueError(f"config must be a DQNConfig, got {type(config).__name__}")
     devices = check_devices(devices)
     check_count("chunk_steps", chunk_steps)
     check_count("log_interval", log_interval)
+    log = None
+    if tensorboard is not None:
+        from jaxdqn.tblog import TensorBoardLog
+
+        log = TensorBoardLog(tensorboard, per_seed=tensorboard_per_seed)
+    try:
+        return _train_with(
+            config,
+            env,
+            seed_values,
+            hyper_overrides,
+            log,
+            devices=devices,
+            chunk_steps=chunk_steps,
+            log_interval=log_interval,
+            progress=progress,
+            checkpoint_dir=checkpoint_dir,
+            resume=resume,
+            callback=callback,
+        )
+    finally:
+        if log is not None:
+            log.close()
+
+
+def _train_with(
+    config,
+    env,
+    seed_values,
+    hyper_overrides,
+    log,
+    *,
+    devices,
+    chunk_steps,
+    log_interval,
+    progress,
+    checkpoint_dir,
+    resume,
+    callback,
+) -> TrainResult:
+    """Hand the run to the driver for ``env``; record the environment in the result."""
     if is_gymnasium_spec(env):
         if checkpoint_dir is not None or resume:
             raise ValueError(
@@ -111,6 +162,7 @@ def _train_rows(
             log_interval=log_interval,
             progress=progress,
             callback=callback,
+            tensorboard=log,
         )
         record = env_record.describe_gymnasium(host_env.name, host_env.kwargs)
         return dataclasses.replace(result, env=record, env_object=env)
@@ -124,6 +176,7 @@ def _train_rows(
         seed_values,
         hyper_overrides,
         env_identity=env_record.identity(record, params_state),
+        tensorboard=log,
         devices=devices,
         chunk_steps=chunk_steps,
         log_interval=log_interval,
@@ -165,6 +218,7 @@ def evaluate(
     evaluation stream (``seed_offset`` picks another draw), one episode per copy, run to the
     environment's time limit.
     """
+    process.check()
     check_count("episodes", episodes)
     check_count("seed_offset", seed_offset, minimum=0)
     spec = trained_env(result) if env is None else env
@@ -266,6 +320,8 @@ def sweep(
         "resume": False,
         "callback": None,
     }
+    if "tensorboard" in train_kwargs:
+        raise ValueError("sweep: tensorboard logs are written by train, one run at a time")
     unknown = sorted(set(train_kwargs) - set(options))
     if unknown:
         raise ValueError(f"sweep: unknown option(s) {', '.join(unknown)}")

@@ -1,21 +1,24 @@
-"""The ``jaxdqn`` command line: ``jaxdqn train``, ``jaxdqn experiment`` and ``jaxdqn show``.
+"""The ``jaxdqn`` command line: ``train``, ``experiment``, ``show`` and ``plot``.
 
 ``jaxdqn train --env Tank-v0 --seeds 64 --total-timesteps 400000 --out runs/tank`` trains
-every seed in one jitted computation and writes the run directory (see ``results.py``) plus
-``episodes.csv`` (one row per finished episode of every seed) and ``summary.md``. Every
-``DQNConfig`` field is an option under its own name (``--learning_rate`` or
-``--learning-rate``).
+every seed in one jitted computation and writes the run directory (``results.py``) and the
+files beside it (``run_files.py``). Every ``DQNConfig`` field is an option under its own name
+(``--learning_rate`` or ``--learning-rate``); ``--config FILE`` reads them from TOML or YAML.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+import importlib.util
+import json
 import sys
-import typing
 from pathlib import Path
+from typing import Any
 
 from jaxdqn.config import DQNConfig
+
+DEFAULT_SEEDS = 16  # jaxdqn.api.DEFAULT_SEEDS, named here so that --help starts no JAX work
 
 
 def _field_parser(field: dataclasses.Field, default: object):
@@ -46,6 +49,9 @@ def _field_parser(field: dataclasses.Field, default: object):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    from jaxdqn.envs import ENV_IDS
+    from jaxdqn.experiments import DESCRIPTIONS
+
     parser = argparse.ArgumentParser(
         prog="jaxdqn",
         description="Train DQN over many seeds at once (jitted, vmapped, sharded over devices).",
@@ -56,15 +62,48 @@ def build_parser() -> argparse.ArgumentParser:
         "train",
         help="train a DQN per seed and save the run",
         description="Train one DQN per seed, all seeds in one jitted computation, and write "
-        "the run directory: run.json, versions.json, metrics.npz, params.msgpack, "
-        "episodes.csv, summary.md.",
+        "the run directory: the saved run (run.json, metrics.npz, params.msgpack, ...), "
+        "episodes.csv, metrics.csv, summary.md and learning_curve.png.",
     )
     train.add_argument(
-        "--env", default="Tank-v0", help="environment id (default Tank-v0); see jaxdqn.ENV_IDS"
+        "--env",
+        default="Tank-v0",
+        help=f"environment: one of {', '.join(ENV_IDS)}, or gymnasium:<id> for any "
+        "Gymnasium environment with discrete actions (default Tank-v0)",
     )
-    train.add_argument("--seeds", type=int, default=16, help="number of seeds 0..N-1 (default 16)")
-    train.add_argument("--out", required=True, help="output directory of the run")
-    train.add_argument("--overwrite", action="store_true", help="replace a finished run in --out")
+    train.add_argument(
+        "--env-kwargs",
+        default=None,
+        metavar="JSON",
+        help="environment options as a JSON object, e.g. '{\"random_goal\": true}' "
+        "(jaxdqn.make's overrides, or gymnasium.make's kwargs)",
+    )
+    train.add_argument(
+        "--env-arg",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="one environment option (repeatable; VALUE is read as JSON, else as text)",
+    )
+    train.add_argument(
+        "--config",
+        default=None,
+        metavar="FILE",
+        help="DQNConfig fields from a TOML or YAML file; options on the command line win",
+    )
+    train.add_argument(
+        "--print-config", action="store_true", help="print the resolved config and exit"
+    )
+    train.add_argument(
+        "--seeds", type=int, default=DEFAULT_SEEDS, help=f"seeds 0..N-1 (default {DEFAULT_SEEDS})"
+    )
+    train.add_argument("--out", help="output directory of the run (required to train)")
+    train.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace a finished run in --out once the new one has finished (only a "
+        "directory jaxdqn wrote)",
+    )
     train.add_argument(
         "--resume", action="store_true", help="continue an interrupted run from --out/checkpoint"
     )
@@ -94,50 +133,35 @@ def build_parser() -> argparse.ArgumentParser:
         help="environment steps per jitted chunk between progress updates and checkpoints",
     )
     train.add_argument(
-        "--eval-episodes-final", type=int, default=10, help="greedy episodes per seed at the end"
+        "--eval-episodes-final",
+        type=int,
+        default=10,
+        help="greedy episodes per seed at the end (default 10)",
     )
     train.add_argument("--quiet", action="store_true", help="no progress line")
-    config_group = train.add_argument_group(
-        "DQNConfig fields (Stable-Baselines3 names and defaults)"
-    )
-    defaults = DQNConfig()
-    for field in dataclasses.fields(DQNConfig):
-        default = getattr(defaults, field.name)
-        names = [f"--{field.name}"]
-        if "_" in field.name:
-            names.append(f"--{field.name.replace('_', '-')}")
-        choices = typing.get_args(typing.get_type_hints(DQNConfig)[field.name])
-        extra = (
-            f"; one of {', '.join(choices)}"
-            if choices and all(isinstance(c, str) for c in choices)
-            else ""
-        )
-        config_group.add_argument(
-            *names,
-            dest=f"config_{field.name}",
-            type=_field_parser(field, default),
-            default=None,
-            metavar=field.name.upper(),
-            help=f"default {default!r}{extra}",
-        )
-
     train.add_argument(
         "--tensorboard",
         default=None,
         metavar="DIR",
-        help="also write the per-step metrics (mean over seeds and its 95%% interval) as "
-        "TensorBoard scalars into DIR",
+        help="write live TensorBoard scalars (mean over seeds and its 95%% interval, SB3's "
+        "names) into a new run folder DIR/DQN_<n> as the run goes",
     )
+    train.add_argument(
+        "--tensorboard-per-seed", action="store_true", help="also every seed's own scalars"
+    )
+    _add_config_fields(train)
 
+    names = list(DESCRIPTIONS)
     experiment = commands.add_parser(
         "experiment",
         help="run one of the seed experiments over many seeds",
-        description="Run a seed experiment of SEED_SYSTEMS.md over many seeds and write its "
-        "figures (PNG), animations (GIF), per-seed tables (CSV), resolved config and versions "
-        "(JSON) and summary.md into --out. Experiments: maze-random-goal, reach-er-tn, tank, "
-        "acrobot, seed-consistency.",
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        description="Run a seed experiment over many seeds and write its figures (PNG), "
+        "animations (GIF), per-seed tables (CSV), resolved config and versions (JSON) and "
+        "summary.md into --out. Needs the experiments extra. Experiments:\n"
+        + "\n".join(f"  {name:20} {DESCRIPTIONS[name]}" for name in names),
     )
-    experiment.add_argument("name", help="the experiment")
+    experiment.add_argument("name", choices=names, metavar="NAME", help="the experiment")
     experiment.add_argument(
         "--seeds", type=int, default=None, help="seeds (default: the experiment's own)"
     )
@@ -146,7 +170,7 @@ def build_parser() -> argparse.ArgumentParser:
         default="quick",
         choices=("tiny", "quick", "full"),
         help="quick: a few minutes on a 2-core CPU, still shows the finding; full: the "
-        "originals' budgets; tiny: seconds, for tests",
+        "original's budget where it gives one, else this project's; tiny: seconds, for tests",
     )
     experiment.add_argument("--out", required=True, help="output directory")
     experiment.add_argument(
@@ -162,132 +186,153 @@ def build_parser() -> argparse.ArgumentParser:
 
     show = commands.add_parser("show", help="print a finished run's summary table")
     show.add_argument("directory", help="a run directory written by `jaxdqn train`")
+
+    plot = commands.add_parser(
+        "plot", help="overlay the learning curves of several runs in one figure"
+    )
+    plot.add_argument("directories", nargs="+", help="run directories written by `jaxdqn train`")
+    plot.add_argument("--out", required=True, help="the PNG to write")
     return parser
 
 
-def _tables(result, final_returns) -> tuple[dict[str, bytes], str]:
-    """The CLI's files beside a saved run: ``episodes.csv``, ``summary.md`` and
-    ``final_returns.npz`` (name -> bytes), and the summary's text."""
-    import io
+def _add_config_fields(train: argparse.ArgumentParser) -> None:
+    """Every DQNConfig field as an option under its own name, with its one-line help."""
+    from jaxdqn.config import FIELD_HELP
 
-    import numpy as np
-    import pandas as pd
-
-    from jaxdqn.stats import summarize
-
-    rows = []
-    for i, seed in enumerate(result.seeds):
-        count = int(result.episode_counts[i])
-        rows.append(
-            pd.DataFrame(
-                {
-                    "seed": int(seed),
-                    "episode": np.arange(count),
-                    "return": result.episode_returns[i, :count],
-                    "length": result.episode_lengths[i, :count],
-                    "end_step": result.episode_end_steps[i, :count],
-                }
-            )
+    group = train.add_argument_group("DQNConfig fields (Stable-Baselines3 names and defaults)")
+    defaults = DQNConfig()
+    for field in dataclasses.fields(DQNConfig):
+        default = getattr(defaults, field.name)
+        names = [f"--{field.name}"]
+        if "_" in field.name:
+            names.append(f"--{field.name.replace('_', '-')}")
+        shown = ",".join(map(str, default)) if isinstance(default, tuple) else default
+        group.add_argument(
+            *names,
+            dest=f"config_{field.name}",
+            type=_field_parser(field, default),
+            default=None,
+            metavar=field.name.upper(),
+            help=f"{FIELD_HELP[field.name]} (default {shown})".replace("%", "%%"),
         )
-    episodes = pd.concat(rows, ignore_index=True)
-    per_seed = final_returns.mean(axis=1)
-    stats = summarize(per_seed)
-    lines = [
-        f"# {result.env_id}: {result.num_seeds} seeds, {result.config.total_timesteps:,} steps each",
-        "",
-        f"Wall time {result.wall_time:.1f} s. Greedy return of the final network, "
-        f"{final_returns.shape[1]} episodes per seed:",
-        "",
-        "| statistic | value | 95% CI |",
-        "| --- | --- | --- |",
-    ]
-    for name in ("mean", "median", "iqm"):
-        low, high = stats[f"{name}_ci"]
-        lines.append(f"| {name} | {stats[name]:.2f} | [{low:.2f}, {high:.2f}] |")
-    lines += [
-        f"| interquartile range | {stats['q25']:.2f} – {stats['q75']:.2f} | |",
-        f"| diverged seeds | {int(result.diverged.sum())} | |",
-        "",
-        "| seed | final greedy return | episodes | diverged |",
-        "| --- | --- | --- | --- |",
-    ]
-    for i, seed in enumerate(result.seeds):
-        lines.append(
-            f"| {int(seed)} | {per_seed[i]:.2f} | {int(result.episode_counts[i])} | {bool(result.diverged[i])} |"
-        )
-    text = "\n".join(lines) + "\n"
-    buffer = io.BytesIO()
-    np.savez(buffer, final_returns=final_returns)
-    files = {
-        "episodes.csv": episodes.to_csv(index=False).encode(),
-        "summary.md": text.encode(),
-        "final_returns.npz": buffer.getvalue(),
-    }
-    return files, text
 
 
 def _train_options_error(args: argparse.Namespace) -> str | None:
     """What is wrong with the train command's own options, before any work starts."""
     from jaxdqn.rundir import OutputError, check_writable_path
 
+    if args.out is None:
+        return "--out is required to train (a new or empty directory, or one of jaxdqn's)"
     if args.devices is not None and args.devices < 1:
         return f"--devices must be >= 1, got {args.devices}"
-    if args.seeds < 1:
-        return f"--seeds must be >= 1, got {args.seeds}"
+    if not 1 <= args.seeds < 2**31:
+        return f"--seeds must be in [1, 2**31), got {args.seeds}"
     if args.eval_episodes_final < 1:
         return f"--eval-episodes-final must be >= 1, got {args.eval_episodes_final}"
-    if args.chunk_steps is not None and args.chunk_steps < 1:
-        return f"--chunk-steps must be >= 1, got {args.chunk_steps}"
+    if args.chunk_steps is not None and not 1 <= args.chunk_steps < 2**31:
+        return f"--chunk-steps must be in [1, 2**31), got {args.chunk_steps}"
     try:
         if args.tensorboard:
             check_writable_path(Path(args.tensorboard), "--tensorboard")
     except OutputError as error:
         return str(error)
+    if args.tensorboard and importlib.util.find_spec("tensorboardX") is None:
+        return "--tensorboard needs tensorboardX: pip install 'jaxdqn[experiments]'"
     return None
 
 
-def _train(args: argparse.Namespace) -> int:
-    import jaxdqn
-    from jaxdqn.rundir import (
-        OutputError,
-        RunOutput,
-        prepare_output,
-        remove_owned,
-        staging_path,
-    )
+def _config_file(path: str) -> dict[str, Any]:
+    """DQNConfig fields from a TOML or YAML file (a table at the top, or under [dqn])."""
+    file = Path(path)
+    if not file.is_file():
+        raise ValueError(f"--config {path}: no such file")
+    text = file.read_text()
+    if file.suffix.lower() in (".yaml", ".yml"):
+        try:
+            import yaml
+        except ImportError:
+            raise ValueError(f"--config {path}: YAML needs PyYAML (pip install pyyaml)") from None
+        try:
+            data = yaml.safe_load(text)
+        except yaml.YAMLError as error:
+            raise ValueError(f"--config {path}: not valid YAML ({error})") from None
+    else:
+        import tomllib
 
-    problem = _train_options_error(args)
-    if problem:
-        print(f"jaxdqn: {problem}", file=sys.stderr)
-        return 2
-    if args.devices is not None:
-        jaxdqn.configure_cpu_devices(args.devices, quiet=True)
-    multi_host = (args.coordinator, args.num_processes, args.process_id)
-    if any(v is not None for v in multi_host):
-        if any(v is None for v in multi_host):
-            print(
-                "jaxdqn: multi-host needs all of --coordinator, --num-processes, --process-id",
-                file=sys.stderr,
-            )
-            return 2
-        import jax
+        try:
+            data = tomllib.loads(text)
+        except tomllib.TOMLDecodeError as error:
+            raise ValueError(f"--config {path}: not valid TOML ({error})") from None
+    if isinstance(data, dict) and isinstance(data.get("dqn"), dict):
+        data = data["dqn"]
+    if not isinstance(data, dict):
+        raise ValueError(f"--config {path}: must hold a table of DQNConfig fields")
+    unknown = sorted(set(data) - set(DQNConfig.__dataclass_fields__))
+    if unknown:
+        raise ValueError(f"--config {path}: not DQNConfig field(s): {', '.join(unknown)}")
+    return data
 
-        jax.config.update("jax_cpu_collectives_implementation", "gloo")
-        jax.distributed.initialize(
-            coordinator_address=args.coordinator,
-            num_processes=args.num_processes,
-            process_id=args.process_id,
-        )
-    overrides = {
+
+def _resolve_config(args: argparse.Namespace) -> DQNConfig:
+    fields = _config_file(args.config) if args.config else {}
+    fields |= {
         name[len("config_") :]: value
         for name, value in vars(args).items()
         if name.startswith("config_") and value is not None
     }
-    out = Path(args.out)
-    writer = args.process_id in (None, 0)  # process 0 writes; the others only read
+    return DQNConfig(**fields)
+
+
+def _env_kwargs(args: argparse.Namespace) -> dict[str, Any]:
+    kwargs: dict[str, Any] = {}
+    if args.env_kwargs:
+        try:
+            kwargs = json.loads(args.env_kwargs)
+        except json.JSONDecodeError as error:
+            raise ValueError(f"--env-kwargs {args.env_kwargs!r}: not JSON ({error})") from None
+        if not isinstance(kwargs, dict):
+            raise ValueError(f"--env-kwargs {args.env_kwargs!r}: must be a JSON object")
+    for item in args.env_arg:
+        key, sep, text = item.partition("=")
+        if not sep or not key:
+            raise ValueError(f"--env-arg {item!r}: expected KEY=VALUE")
+        try:
+            kwargs[key] = json.loads(text)
+        except json.JSONDecodeError:
+            kwargs[key] = text
+    return kwargs
+
+
+def _resolve_env(args: argparse.Namespace) -> Any:
+    """The ``env`` argument of ``jaxdqn.train`` the options name (checked: made once)."""
+    import jaxdqn
+
+    kwargs = _env_kwargs(args)
+    if args.env.startswith("gymnasium:"):
+        from jaxdqn.envs.gymnasium_host import inspect_env
+
+        spec = (args.env, kwargs)
+        inspect_env(spec)
+        return spec
+    return jaxdqn.make(args.env, **kwargs)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from jaxdqn.rundir import OutputError, RunOutput, prepare_output, remove_owned, staging_path
+
+    problem = _train_options_error(args) if not args.print_config else None
+    if problem:
+        print(f"jaxdqn: {problem}", file=sys.stderr)
+        return 2
     try:
-        config = DQNConfig(**overrides)
-        jaxdqn.make(args.env)
+        config = _resolve_config(args)
+        if args.print_config:
+            print(config.to_json())
+            return 0
+        _start_jax(args)
+        env = _resolve_env(args)
+        out = Path(args.out)
+        writer = args.process_id in (None, 0)  # process 0 writes; the others only read
         if writer:
             output = prepare_output(
                 out, overwrite=args.overwrite, resume=args.resume, finished="manifest.json"
@@ -299,7 +344,7 @@ def _train(args: argparse.Namespace) -> int:
         print(f"jaxdqn: {error}", file=sys.stderr)
         return 2
     try:
-        return _train_into(args, config, output, writer)
+        return _train_into(args, config, env, output, writer)
     except KeyboardInterrupt:
         kept = (
             f"the finished run in {out} is unchanged; continue the replacement with "
@@ -318,37 +363,58 @@ def _train(args: argparse.Namespace) -> int:
         output.release()
 
 
-def _train_into(args: argparse.Namespace, config: DQNConfig, output, writer: bool) -> int:
+def _start_jax(args: argparse.Namespace) -> None:
+    """Device count and, for multi-host runs, ``jax.distributed``; before JAX starts."""
+    import jaxdqn
+
+    if args.devices is not None:
+        jaxdqn.configure_cpu_devices(args.devices, quiet=True)
+    multi_host = (args.coordinator, args.num_processes, args.process_id)
+    if any(v is not None for v in multi_host):
+        if any(v is None for v in multi_host):
+            raise ValueError("multi-host needs all of --coordinator, --num-processes, --process-id")
+        import jax
+
+        jax.config.update("jax_cpu_collectives_implementation", "gloo")
+        jax.distributed.initialize(
+            coordinator_address=args.coordinator,
+            num_processes=args.num_processes,
+            process_id=args.process_id,
+        )
+
+
+def _train_into(args: argparse.Namespace, config: DQNConfig, env: Any, output, writer) -> int:
     """Train, evaluate and write the run into ``output.work``; swap a replacement in."""
     import jax
 
     import jaxdqn
     from jaxdqn import checkpoint as ckpt
+    from jaxdqn.run_files import run_files
     from jaxdqn.rundir import record
 
+    # A Gymnasium environment's state lives on the host in Python objects: no checkpoints.
+    host_stepped = isinstance(env, tuple) and isinstance(env[0], str)
     checkpoint_dir = output.work / "checkpoint"
     if writer:
         record(output.work, ["checkpoint/"])
     devices = jax.devices()[: args.devices] if args.devices and jax.process_count() == 1 else None
     result = jaxdqn.train(
         config,
-        args.env,
+        env,
         seeds=args.seeds,
         devices=devices,
         chunk_steps=args.chunk_steps,
         progress=not args.quiet,
-        checkpoint_dir=checkpoint_dir,
+        checkpoint_dir=None if host_stepped else checkpoint_dir,
         resume=output.resume,
+        tensorboard=args.tensorboard if writer else None,
+        tensorboard_per_seed=args.tensorboard_per_seed,
     )
     final_returns = jaxdqn.evaluate(result, episodes=args.eval_episodes_final)
     if not writer:
         return 0  # every process holds the whole result; process 0 writes it
-    files, text = _tables(result, final_returns)
+    files, text = run_files(result, final_returns)
     result.save(output.work, extra_files=files)
-    if args.tensorboard:
-        from jaxdqn.experiments.outputs import write_tensorboard
-
-        write_tensorboard(result, args.tensorboard)
     ckpt.remove(checkpoint_dir)
     left = output.commit()
     print(text)
@@ -381,6 +447,25 @@ def _printable(text: str) -> str:
     return "".join(c for c in text if c in "\n\t" or (c.isprintable() and c != "\x7f"))
 
 
+def _plot(args: argparse.Namespace) -> int:
+    from jaxdqn.results import TrainResult
+    from jaxdqn.run_files import learning_curve_png
+    from jaxdqn.rundir import OutputError, atomic_write, check_writable_path
+
+    try:
+        out = Path(args.out)
+        check_writable_path(out.parent, "--out")
+        runs = {str(Path(d)): TrainResult.load(d) for d in args.directories}
+        data = learning_curve_png(runs)
+    except (ValueError, OutputError, ImportError) as error:
+        print(f"jaxdqn: {error}", file=sys.stderr)
+        return 2
+    out.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(out, data)
+    print(f"saved to {out}")
+    return 0
+
+
 def _experiment(args: argparse.Namespace) -> int:
     from jaxdqn.experiments import run_experiment
 
@@ -401,6 +486,12 @@ def _experiment(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 130
+    except ModuleNotFoundError as error:
+        print(
+            f"jaxdqn: the experiments need {error.name}: pip install 'jaxdqn[experiments]'",
+            file=sys.stderr,
+        )
+        return 2
     except (ValueError, MemoryError) as error:
         print(f"jaxdqn: {error}", file=sys.stderr)
         return 2
@@ -411,11 +502,16 @@ def _experiment(args: argparse.Namespace) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if args.command == "train":
-        return _train(args)
-    if args.command == "experiment":
-        return _experiment(args)
-    return _show(args)
+    if args.command in ("train", "experiment") and not getattr(args, "print_config", False):
+        from jaxdqn import process
+
+        try:
+            process.check()
+        except ValueError as error:
+            print(f"jaxdqn: {error}", file=sys.stderr)
+            return 2
+    commands = {"train": _train, "experiment": _experiment, "show": _show, "plot": _plot}
+    return commands[args.command](args)
 
 
 if __name__ == "__main__":

@@ -1,16 +1,8 @@
-"""Statistics over seeds: mean, median and interquartile mean with bootstrap 95% intervals.
-
-Written here rather than taken from ``rliable``: rliable 1.2.0 (the current release) installs
-but fails on import beside pandas 3 — its dependency ``arch`` 7.2.0 calls pandas'
-``deprecate_kwarg`` with the pandas-2 signature (``TypeError: deprecate_kwarg() missing 1
-required positional argument: 'new_arg_name'``, checked 2026-12-13). The estimators below are
-rliable's definitions.
-
-For one setting (one task), the stratified bootstrap of Agarwal et al. (2021) reduces to
-resampling seeds with replacement, which is what ``summarize`` does, with a fixed generator
-so that a summary is reproducible. The interquartile mean (IQM) is the mean of the middle
-50% of seeds (scipy's ``trim_mean(x, 0.25)``, as rliable computes it).
-"""
+"""Statistics over seeds: mean, median and interquartile mean (IQM) with 95% bootstrap
+intervals, by rliable's definitions, written here because rliable 1.2.0 fails on import beside
+pandas 3 (its dependency ``arch`` 7.2.0 calls pandas' ``deprecate_kwarg`` with the pandas-2
+signature: ``TypeError: deprecate_kwarg() missing 1 required positional argument:
+'new_arg_name'``)."""
 
 from __future__ import annotations
 
@@ -19,6 +11,7 @@ from scipy import stats as scipy_stats
 
 
 def iqm(values: np.ndarray) -> float:
+    """The mean of the middle 50% of seeds (scipy's ``trim_mean(x, 0.25)``, as rliable)."""
     return float(scipy_stats.trim_mean(np.asarray(values, np.float64), 0.25))
 
 
@@ -37,7 +30,12 @@ def bootstrap_ci(
 
 
 def summarize(per_seed: np.ndarray) -> dict:
-    """Mean, median, IQM (each with a 95% bootstrap interval) and quartiles of ``per_seed``."""
+    """Mean, median, IQM (each with a 95% bootstrap interval) and quartiles of ``per_seed``.
+
+    For one setting (one task), the stratified bootstrap of Agarwal et al. (2021) reduces to
+    resampling seeds with replacement, which is what this does, with a fixed generator so
+    that a summary is reproducible.
+    """
     per_seed = np.asarray(per_seed, np.float64)
     out = {
         "mean": float(per_seed.mean()),
@@ -51,3 +49,17 @@ def summarize(per_seed: np.ndarray) -> dict:
     out["median_ci"] = bootstrap_ci(per_seed, np.median)
     out["iqm_ci"] = bootstrap_ci(per_seed, iqm)
     return out
+
+
+def bootstrap_mean_ci(
+    values: np.ndarray, *, resamples: int = 2000, level: float = 0.95, seed: int = 0
+) -> tuple[float, float]:
+    """``bootstrap_ci(values, np.mean)``, vectorised: the same resamples, the same interval."""
+    values = np.asarray(values, np.float64)
+    if values.size < 2:
+        return float("nan"), float("nan")
+    rng = np.random.default_rng(seed)
+    picks = rng.integers(0, values.size, size=(resamples, values.size))
+    tail = (1.0 - level) / 2.0
+    low, high = np.quantile(values[picks].mean(axis=1), [tail, 1.0 - tail])
+    return float(low), float(high)

@@ -54,44 +54,64 @@ def log_every(config: DQNConfig, log_interval: int | None) -> int:
     return max(1, config.num_iterations // 500)
 
 
+def log_steps(history: History, config: DQNConfig) -> np.ndarray:
+    """The environment step at the end of each log bin ``[B]``."""
+    return (np.arange(history.sums["loss"].shape[1]) + 1) * history.log_interval * config.num_envs
+
+
 # --------------------------------------------------------------------------------------------
 # Progress and history
 # --------------------------------------------------------------------------------------------
 
 
 class Progress:
-    """A progress line on stderr: steps, env-steps/s over all seeds, recent return, ETA."""
+    """A progress line on stderr: steps, env-steps/s over all seeds, recent return, ETA.
+
+    The first line says the run is compiling; rate and ETA are measured from the end of the
+    first chunk on, so compilation does not count in them."""
 
     def __init__(self, total_steps: int, num_seeds: int, enabled: bool, start_step: int = 0):
         self.total = total_steps
         self.num_seeds = num_seeds
         self.enabled = enabled
-        self.start = time.perf_counter()
+        self.baseline: tuple[float, int] | None = None
         self.start_step = start_step
+
+    def compiling(self) -> None:
+        self._print(f"step {self.start_step:,}/{self.total:,} | compiling ...")
 
     def update(self, step: int, recent_return: float, num_diverged: int) -> None:
         if not self.enabled:
             return
-        elapsed = time.perf_counter() - self.start
-        done = step - self.start_step
-        rate = done / elapsed if elapsed > 0 else float("nan")
+        now = time.perf_counter()
+        if self.baseline is None:
+            self.baseline = (now, step)
+        elapsed, done = now - self.baseline[0], step - self.baseline[1]
+        rate = done / elapsed if elapsed > 0 and done > 0 else float("nan")
         eta = (self.total - step) / rate if rate > 0 else float("nan")
         eta_text = time.strftime("%H:%M:%S", time.gmtime(eta)) if math.isfinite(eta) else "--"
+        rate_text = f"{rate * self.num_seeds:,.0f}" if math.isfinite(rate) else "--"
         line = (
-            f"\rstep {step:,}/{self.total:,} ({100 * step / self.total:5.1f}%) | "
-            f"{rate * self.num_seeds:,.0f} env-steps/s over {self.num_seeds} seeds | "
+            f"step {step:,}/{self.total:,} ({100 * step / self.total:5.1f}%) | "
+            f"{rate_text} env-steps/s over {self.num_seeds} seeds | "
             f"mean recent return {recent_return:.2f} | ETA {eta_text}"
         )
         if num_diverged:
             line += f" | diverged: {num_diverged}"
+        self._print(line)
+
+    def _print(self, line: str) -> None:
+        if not self.enabled:
+            return
         if sys.stderr.isatty():
-            print(line, end="", file=sys.stderr, flush=True)
+            print("\r" + line, end="", file=sys.stderr, flush=True)
         else:
-            print(line[1:], file=sys.stderr, flush=True)
+            print(line, file=sys.stderr, flush=True)
 
     def close(self) -> None:
         if self.enabled and sys.stderr.isatty():
             print(file=sys.stderr, flush=True)
+        self.enabled = False
 
 
 class History:

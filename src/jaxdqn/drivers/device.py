@@ -29,6 +29,7 @@ from jaxdqn.drivers.common import (
     check_memory,
     hyper_rows,
     log_every,
+    log_steps,
     make_result,
     pad_index,
     say_padding,
@@ -348,6 +349,7 @@ def train_device(
     hyper_overrides: dict[str, np.ndarray] | None = None,
     *,
     env_identity: dict[str, Any] | None = None,
+    tensorboard: Any = None,
     devices: Sequence[jax.Device] | None = None,
     chunk_steps: int | None = None,
     log_interval: int | None = None,
@@ -362,6 +364,7 @@ def train_device(
     changed environment parameters."""
     setup = _Setup(config, environment, env_params, seeds, hyper_overrides, devices)
     setup.env_identity = env_identity
+    setup.tensorboard = tensorboard
     iterations = config.num_iterations
     default_chunk = max(1, iterations // 20)
     length = chunk_length(
@@ -394,6 +397,9 @@ def train_device(
         ),
         len(seeds),
     )
+    if tensorboard is not None and jax.process_index() == 0:
+        eval_steps = (np.arange(setup.plan.num_evals) + 1) * setup.plan.eval_every
+        tensorboard.write_evaluations(eval_steps * config.num_envs, final["eval_returns"].mean(-1))
     return make_result(
         env_id=env_id,
         plan=setup.plan,
@@ -444,6 +450,7 @@ def _run_chunks(setup, state, t, length, history, bar, env_id, seeds, checkpoint
         steps = min(length, iterations - t0)
         return (t0, t0 + steps, *runner.run_chunk(state, t0, steps))
 
+    bar.compiling()
     pending = dispatch(state, t)
     try:
         while pending is not None:
@@ -463,6 +470,8 @@ def _run_chunks(setup, state, t, length, history, bar, env_id, seeds, checkpoint
                     host_state = to_host(state)  # not donated yet: the interrupt came first
                 host_logs, diverged = to_host((logs, diverged_now))
             history.add(_logs_to_seeds(host_logs, num_seeds), t0)
+            if setup.tensorboard is not None and jax.process_index() == 0:
+                setup.tensorboard.write(history, log_steps(history, config), t)
             num_diverged = int(np.asarray(diverged).reshape(-1)[:num_seeds].sum())
             bar.update(t * config.num_envs, history.recent_return(), num_diverged)
             if host_state is not None and jax.process_index() == 0:

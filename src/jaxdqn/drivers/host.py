@@ -32,6 +32,7 @@ from jaxdqn.drivers.common import (
     check_memory,
     hyper_rows,
     log_every,
+    log_steps,
     make_result,
     pad_index,
     say_padding,
@@ -416,6 +417,7 @@ def train_host(
     progress: bool = True,
     callback: Callable[[int], None] | None = None,
     vectorization: Vectorization = DEFAULT_VECTORIZATION,
+    tensorboard: Any = None,
 ) -> TrainResult:
     """Train one DQN per row of ``seeds`` on a host-stepped Gymnasium environment.
 
@@ -434,6 +436,7 @@ def train_host(
     wall_start = time.perf_counter()
     steps_done = 0
     try:
+        bar.compiling()
         run.start(venv)
         chunk_start = 0
         for t in range(iterations):
@@ -443,6 +446,8 @@ def train_host(
                 run.evaluate(t, vectorization)
             if t + 1 - chunk_start == chunk or t == iterations - 1:
                 num_diverged = run.flush(chunk_start)
+                if tensorboard is not None:
+                    tensorboard.write(run.history, log_steps(run.history, config), t + 1)
                 chunk_start = t + 1
                 bar.update(steps_done, run.history.recent_return(), num_diverged)
                 if callback is not None:
@@ -456,6 +461,9 @@ def train_host(
         if run.eval_venv is not None:
             run.eval_venv.close()
     bar.close()
+    if tensorboard is not None:
+        eval_steps = (np.arange(run.plan.num_evals) + 1) * run.plan.eval_every * num_envs
+        tensorboard.write_evaluations(eval_steps, run.eval_returns.mean(-1))
     return make_result(
         env_id=host_env.env_id,
         plan=run.plan,

@@ -1,9 +1,10 @@
-"""The seed experiments of ``SEED_SYSTEMS.md``, reproduced over many seeds.
+"""The seed experiments (``docs/seed-systems.md``), reproduced over many seeds.
 
 Each experiment is a module with ``run(out: Outputs, seeds: int, scale: str, progress: bool)``
 and ``DEFAULT_SEEDS``; ``run_experiment`` prepares the directory and calls it. ``scale`` is
-"quick" (a few minutes on a 2-core CPU, still showing the finding), "full" (the originals'
-budgets) or "tiny" (seconds; for the test suite).
+"quick" (a few minutes on a 2-core CPU, still showing the finding), "full" (the original's
+budget where it gives one, else this project's; each summary says which) or "tiny"
+(seconds; for the test suite).
 """
 
 from __future__ import annotations
@@ -24,6 +25,15 @@ EXPERIMENTS: dict[str, str] = {
     "acrobot-gym-vs-jax": "jaxdqn.experiments.acrobot_gym_vs_jax",
 }
 SCALES = ("tiny", "quick", "full")
+#: One line per experiment (the CLI's ``jaxdqn experiment --help``).
+DESCRIPTIONS: dict[str, str] = {
+    "maze-random-goal": "maze: tabular Q-learning vs DQN, fixed start, random starts, random goals",
+    "reach-er-tn": "arm reaching from vectors and images, experience replay and target network on/off",
+    "tank": "tank level control with SB3's DQN defaults, the report's 400k-step run",
+    "acrobot": "Acrobot: Boltzmann vs ε-greedy exploration, first and last episodes",
+    "seed-consistency": "Lunar Lander over many seeds: how many episodes until solved",
+    "acrobot-gym-vs-jax": "Gymnasium's Acrobot against the pure-JAX port, same config and seeds",
+}
 
 
 def available() -> list[str]:

@@ -103,48 +103,13 @@ class Outputs:
 
 
 def write_tensorboard(result: TrainResult, log_dir: str | Path) -> Path:
-    """Per-step metrics of ``result`` as TensorBoard scalars: the mean over seeds and its
-    95% interval (mean ± 1.96 standard errors), as SB3 and CleanRL users expect."""
-    from tensorboardX import SummaryWriter
+    """Every scalar of ``result`` as TensorBoard logs in ``log_dir`` (``tblog.py``'s names and
+    intervals)."""
+    from jaxdqn.tblog import TensorBoardLog
 
-    log_dir = Path(log_dir)
-    writer = SummaryWriter(str(log_dir))
+    log = TensorBoardLog(log_dir, exact=True)
     try:
-        for name in ("loss", "q_mean", "epsilon"):
-            values = np.asarray(getattr(result, name), np.float64)
-            for column, step in enumerate(result.log_steps):
-                column_values = values[:, column]
-                finite = column_values[np.isfinite(column_values)]
-                if finite.size == 0:
-                    continue
-                mean = finite.mean()
-                half = 1.96 * finite.std(ddof=1) / np.sqrt(finite.size) if finite.size > 1 else 0.0
-                writer.add_scalar(f"train/{name}_mean", mean, int(step))
-                writer.add_scalar(f"train/{name}_ci_low", mean - half, int(step))
-                writer.add_scalar(f"train/{name}_ci_high", mean + half, int(step))
-        # Episode returns binned on the same steps as the learner metrics.
-        edges = np.concatenate([[0], result.log_steps])
-        for column in range(len(result.log_steps)):
-            in_bin = (result.episode_end_steps > edges[column]) & (
-                result.episode_end_steps <= edges[column + 1]
-            )
-            per_seed = [
-                result.episode_returns[i][in_bin[i]].mean()
-                for i in range(result.num_seeds)
-                if in_bin[i].any()
-            ]
-            if per_seed:
-                per_seed = np.asarray(per_seed)
-                mean = per_seed.mean()
-                half = (
-                    1.96 * per_seed.std(ddof=1) / np.sqrt(per_seed.size)
-                    if per_seed.size > 1
-                    else 0.0
-                )
-                step = int(result.log_steps[column])
-                writer.add_scalar("rollout/ep_rew_mean", mean, step)
-                writer.add_scalar("rollout/ep_rew_ci_low", mean - half, step)
-                writer.add_scalar("rollout/ep_rew_ci_high", mean + half, step)
+        log.write_result(result)
     finally:
-        writer.close()
-    return log_dir
+        log.close()
+    return Path(log_dir)

@@ -1,0 +1,91 @@
+"""A CLI run killed with SIGKILL at random points resumes to the same run, bit for bit."""
+
+from __future__ import annotations
+
+import os
+import random
+import signal
+import subprocess
+import sys
+import time
+
+import jax
+import numpy as np
+import pytest
+
+import jaxdqn
+
+ARGV = [
+    "train",
+    "--env",
+    "Tank-v0",
+    "--seeds",
+    "2",
+    "--total-timesteps",
+    "3000",
+    "--chunk-steps",
+    "250",
+    "--learning-starts",
+    "100",
+    "--seed_group_size",
+    "2",
+    "--net-arch",
+    "16",
+    "--eval-episodes-final",
+    "2",
+    "--quiet",
+]
+
+
+def _cli(out, *extra) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "jaxdqn.cli", *ARGV, "--out", str(out), *extra],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+        env={**os.environ, "JAXDQN_CPU_DEVICES": "1"},
+    )
+
+
+def _kill_after_a_checkpoint(out, delay: float) -> bool:
+    """Start (or resume) the run, SIGKILL it ``delay`` s after a checkpoint exists; whether
+    it was still running when killed."""
+    resume = ["--resume"] if (out / "checkpoint" / "latest.json").exists() else []
+    process = _cli(out, *resume)
+    deadline = time.monotonic() + 120
+    while not (out / "checkpoint" / "latest.json").exists() and process.poll() is None:
+        if time.monotonic() > deadline:
+            process.kill()
+            pytest.fail("no checkpoint within 120 s")
+        time.sleep(0.02)
+    time.sleep(delay)
+    running = process.poll() is None
+    if running:
+        process.send_signal(signal.SIGKILL)
+    process.wait()
+    return running
+
+
+@pytest.mark.slow
+def test_sigkill_at_random_points_then_resume_is_bit_identical(tmp_path):
+    reference = tmp_path / "reference"
+    assert _cli(reference).wait() == 0
+    out = tmp_path / "killed"
+    rng = random.Random(7)
+    delays = [rng.uniform(0.0, 0.6) for _ in range(3)]
+    kills = []
+    for delay in delays:
+        if (out / "manifest.json").exists():
+            break  # a late kill found the run finished
+        kills.append(_kill_after_a_checkpoint(out, delay))
+    assert any(kills), f"no kill landed while running (delays {delays})"
+    if not (out / "manifest.json").exists():
+        finish = _cli(out, "--resume")
+        _, err = finish.communicate()
+        assert finish.returncode == 0, err.decode()
+        assert not (out / "checkpoint").exists()
+    a, b = jaxdqn.TrainResult.load(reference), jaxdqn.TrainResult.load(out)
+    for name in ("episode_returns", "episode_end_steps", "loss", "q_mean", "epsilon"):
+        np.testing.assert_array_equal(getattr(a, name), getattr(b, name), err_msg=name)
+    for x, y in zip(jax.tree.leaves(a.params), jax.tree.leaves(b.params), strict=True):
+        np.testing.assert_array_equal(x, y)
+    assert (out / "episodes.csv").read_bytes() == (reference / "episodes.csv").read_bytes()
