@@ -1,16 +1,8 @@
-"""One JAX CPU device per core, set before JAX's CPU backend starts.
-
-XLA runs one jitted CPU computation on one core, whatever its batch: measured here, a
-vmapped DQN update over 64 seeds ran no faster than one seed, while the same seeds sharded
-over two host devices ran twice as fast. So jaxdqn asks for one CPU device per core when it
-is imported, which works only before JAX has run anything.
-
-Choose with the environment variable ``JAXDQN_CPU_DEVICES`` (a count, or ``0`` to leave
-JAX's default of one device), or call ``configure_cpu_devices(n)`` yourself right after
-``import jax``. With more than one device it also turns off XLA's multi-threaded Eigen
-(``--xla_cpu_multi_thread_eigen=false``), so that each device keeps to its core. An ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` already in the
-environment is respected.
-"""
+"""One JAX CPU device per core, set before JAX's CPU backend starts: XLA runs one jitted CPU
+computation on about one core whatever its batch, so ``import jaxdqn`` asks JAX for one CPU
+device per core and, with more than one, turns off XLA's multi-threaded Eigen
+(``configure_cpu_devices`` says how to choose otherwise; docs/design.md, *One device per CPU
+core*, says why)."""
 
 from __future__ import annotations
 
@@ -42,7 +34,15 @@ def configure_cpu_devices(count: int | None = None, *, quiet: bool = False) -> b
     """Ask JAX for ``count`` CPU devices (default: one per available core).
 
     Returns whether it took effect. When JAX's backend has already started, it cannot, and
-    this says so once (unless ``quiet``) and leaves the device count as it is.
+    this says so once (unless ``quiet``) and leaves the device count as it is. ``import
+    jaxdqn`` calls it, which works only before JAX has run anything.
+
+    The default count comes from the environment variable ``JAXDQN_CPU_DEVICES`` (a count,
+    or ``0`` to leave JAX's default of one device); call ``configure_cpu_devices(n)`` yourself
+    right after ``import jax`` to choose another. With more than one device it also turns off
+    XLA's multi-threaded Eigen (``--xla_cpu_multi_thread_eigen=false``), so that each device
+    keeps to its core. An ``XLA_FLAGS=--xla_force_host_platform_device_count=N`` already in
+    the environment is respected, and so is an explicit ``xla_cpu_multi_thread_eigen``.
     """
     count = _requested_count() if count is None else count
     _status["requested"] = count
@@ -64,9 +64,8 @@ def configure_cpu_devices(count: int | None = None, *, quiet: bool = False) -> b
         return False
     if count > 1 and "xla_cpu_multi_thread_eigen" not in os.environ.get("XLA_FLAGS", ""):
         # One device per core: a device's intra-op (Eigen) threads would only compete with
-        # the other devices' cores. Measured (benchmarks/scaling.py, 256 seeds of Tank-v0,
-        # 2 cores): 1 → 2 devices gave 1.36–1.70× with them, 2.16× without, and the 2-device
-        # run was faster in absolute terms. XLA reads XLA_FLAGS when its backend starts.
+        # the other devices' cores (benchmarks/scaling.py; docs/benchmarks.md, *Devices*).
+        # XLA reads XLA_FLAGS when its backend starts.
         os.environ["XLA_FLAGS"] = (
             os.environ.get("XLA_FLAGS", "") + " --xla_cpu_multi_thread_eigen=false"
         ).strip()

@@ -1,24 +1,9 @@
 """JAX's default PRNG (threefry) on the CPU with its rounds unrolled: the same bits, faster.
-
-JAX lowers the threefry2x32 hash (20 rounds) to a ``fori_loop`` of five iterations on the
-CPU, to keep compilation short, and unrolls it everywhere else. A training step draws a few
-dozen numbers at a time, so the loop's own cost dominates: each draw is a ``while`` of five
-iterations of separate small kernels, and a DQN iteration makes about a dozen draws
-(action noise, environment keys, replay indices). Unrolled, a draw is one fused kernel.
-
-Measured on the 2-core CPU (jax 0.10.2, Tank-v0, 64 seeds in groups of 8 on one device, one
-update per step, a profile of the jitted chunk): a whole iteration 2,704 → 2,415 µs; acting,
-stepping and storing alone 198 → 91 µs. ``benchmarks/train_throughput.py`` with and without
-``JAXDQN_UNROLLED_THREEFRY=0``: see the README's *Training throughput*. Compilation got
-shorter too (a one-chunk Tank run, compile included: 9.8–11.5 s rolled, 8.3–8.6 s unrolled).
-
-The unrolled lowering is JAX's own (its default on every platform but the CPU): the
-same arithmetic in the same order, so every random number is bit-identical to the rolled one
-(``tests/test_prng.py`` checks both against each other and against the Random123
-known-answer vector). It replaces a lowering rule through JAX's internal registry, so it is
-applied when jaxdqn is imported and only where that registry looks as expected; otherwise
-nothing changes and ``status()`` says why. ``JAXDQN_UNROLLED_THREEFRY=0`` turns it off.
-"""
+JAX lowers the threefry2x32 hash to a ``fori_loop`` of five iterations on the CPU (to keep
+compilation short) and unrolls it everywhere else; a DQN iteration makes about a dozen small
+draws (action noise, environment keys, replay indices), so the loop's own kernels dominate
+them, and ``import jaxdqn`` registers JAX's unrolled lowering for the CPU too (what it saves:
+``benchmarks/train_throughput.py``, docs/benchmarks.md, *Training throughput*)."""
 
 from __future__ import annotations
 
@@ -31,6 +16,14 @@ def unroll_threefry_on_cpu() -> bool:
     """Lower threefry2x32 unrolled on the CPU (affects computations lowered from now on).
 
     Returns whether it took effect; ``status()`` gives the reason when it did not.
+
+    The unrolled lowering is JAX's own (its default on every platform but the CPU): the same
+    arithmetic in the same order, so every random number is bit-identical to the rolled one
+    (``tests/test_prng.py`` checks both against each other and against the Random123
+    known-answer vector), with one fused kernel per draw instead of a ``while`` of five
+    iterations of small ones. It replaces a lowering rule through JAX's internal registry, so
+    it is applied only where that registry looks as expected; otherwise nothing changes.
+    ``JAXDQN_UNROLLED_THREEFRY=0`` turns it off.
     """
     if os.environ.get("JAXDQN_UNROLLED_THREEFRY", "1").strip() == "0":
         _status.update(unrolled=False, reason="JAXDQN_UNROLLED_THREEFRY=0")

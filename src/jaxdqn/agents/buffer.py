@@ -1,33 +1,7 @@
-"""The replay buffer: one seed's transitions on the device, each observation stored once.
-
-Layout (per seed; the trainer vmaps it over seeds), with ``R`` rows and ``E`` environment
-copies:
-
-- ``obs [R, E, *obs_shape]``: row ``r`` holds the observation in which the action of
-  transition ``r`` was taken. The next observation of transition ``r`` is row ``r + 1`` —
-  stored once, as the next transition's observation.
-- ``action, reward, terminated, truncated [R, E]``.
-- On a truncation (time limit) the next row holds the *reset* observation of the new
-  episode, not the one the episode ended in, yet the target must bootstrap from the latter.
-  Those final observations go into a small second ring ``final_obs [F, E, *obs_shape]``
-  (``final_slot [R, E]`` points into it). Truncations are at least ``T`` steps apart
-  (``T`` = the time limit), so ``F = (R - 1) // T + 2`` slots always hold every live one:
-  the buffer costs ``(1 + 1/T)`` observations per transition instead of two.
-- Termination needs no next observation: its target does not bootstrap.
-
-Why not flashbax: its flat buffer pairs consecutive timesteps and has no place for the
-final observation of a truncated episode, so it must either treat truncation as termination
-(wrong targets) or store ``next_obs`` beside ``obs`` (twice the memory for images).
-Measured (``benchmarks/buffer_throughput.py``, 64 seeds, add + sample per iteration, 2026-12-13):
-the truncation-correct flashbax layouts are 26–36% faster on vector observations (118 against
-75–88 µs) and 6–26% on images; this buffer needs half their memory for images. The extra cost
-is the second gather (next row *and* final-observation ring, then a select). It is ~5% of a
-64-seed training iteration, so the fastest flashbax layout would save ~2% of a run.
-
-Writes of the ring rows use the trainer's unbatched step counter as the index (a
-``dynamic_update_slice``, not a scatter); only the final-observation ring has per-copy
-pointers.
-"""
+"""The replay buffer: one seed's transitions on the device, each observation stored once
+(the next observation of a transition is the next row; a truncated episode's final
+observation goes into a small second ring), written at the trainer's unbatched step counter
+and sampled at the same cost whatever its capacity (``ReplayBuffer`` gives the layout)."""
 
 from __future__ import annotations
 
@@ -38,6 +12,32 @@ from flax import struct
 
 @struct.dataclass
 class ReplayBuffer:
+    """One seed's buffer (the trainer vmaps it over seeds), ``R`` rows of ``E`` environment
+    copies.
+
+    - ``obs [R, E, *obs_shape]``: row ``r`` holds the observation in which the action of
+      transition ``r`` was taken. The next observation of transition ``r`` is row ``r + 1`` —
+      stored once, as the next transition's observation.
+    - ``action, reward, terminated, truncated [R, E]``.
+    - On a truncation (time limit) the next row holds the *reset* observation of the new
+      episode, not the one the episode ended in, yet the target must bootstrap from the
+      latter. Those final observations go into a small second ring
+      ``final_obs [F, E, *obs_shape]`` (``final_slot [R, E]`` points into it). Truncations are
+      at least ``T`` steps apart (``T`` = the time limit), so ``F = (R - 1) // T + 2`` slots
+      always hold every live one: the buffer costs ``(1 + 1/T)`` observations per transition
+      instead of two.
+    - Termination needs no next observation: its target does not bootstrap.
+
+    Writes of the ring rows use the trainer's unbatched step counter as the index (a
+    ``dynamic_update_slice``, not a scatter); only the final-observation ring has per-copy
+    pointers.
+
+    Not flashbax: its flat buffer has no place for the final observation of a truncated
+    episode, so it must treat truncation as termination (wrong targets) or store ``next_obs``
+    beside ``obs`` (twice the memory for images). What the second gather costs against it:
+    ``benchmarks/buffer_throughput.py`` (docs/benchmarks.md, *Replay buffer and PRNG*).
+    """
+
     obs: jax.Array  # [R, E, *obs_shape]
     action: jax.Array  # [R, E] int32
     reward: jax.Array  # [R, E] float32

@@ -1,30 +1,8 @@
-"""Tabular Q-learning on ``Maze-v0``: the lecture's learner (``SEED_SYSTEMS.md`` §1), jitted
-and vmapped over seeds.
-
-The update is the lecture's ``Q(s,a) += α (r + γ max_a' Q(s',a') − Q(s,a))``; the target is
-``r`` alone when the step terminates (the goal is absorbing) and bootstraps from the real
-next state when the episode is cut by the time limit (truncation is not termination).
-Actions are ε-greedy; ties among the greedy actions are broken uniformly at random (an
-all-zero row would otherwise always pick "up").
-
-The state is the lecture's four numbers ``(x, y, goal_x, goal_y)``, held as the pair of
-free-cell indices ``(agent cell, goal cell)``: the table is ``float32 [F, F, 4]`` with
-``F = env.num_free_cells``, indexed ``[cell, goal, action]``. With a fixed goal only the
-slice ``[:, goal_cell]`` is ever visited; with ``random_goal`` every slice is. With
-``sub_goal`` on, the table does not see whether the bonus was taken (as the observation
-does not), so that setting is non-Markov for this learner too.
-
-Shape of a run, PureJaxRL's for tabular:
-
-- ``episode(seed, q, e)`` is one episode of one seed: a reset, then a ``lax.scan`` over the
-  fixed ``max_steps_in_episode`` steps; a step after the episode ended changes nothing
-  (masking, not a ``lax.cond``, so ``vmap`` never runs two branches around the table).
-- A ``lax.scan`` over blocks of ``history_every`` episodes, each a ``lax.scan`` over its
-  episodes, records a copy of every seed's table after each block.
-- Every random draw of seed ``s`` in episode ``e`` comes from ``fold_in(key(s), e)``
-  (reset from ``fold_in(., 0)``, step ``t`` from ``fold_in(., t + 1)``): no key is carried,
-  and the episode index is unbatched, so seed ``s`` alone equals seed ``s`` in a batch.
-"""
+"""Tabular Q-learning on ``Maze-v0``, the lecture's learner (``docs/seed-systems.md`` §1): one
+``float32 [F, F, 4]`` table per seed, indexed by (agent cell, goal cell, action), learned with
+ε-greedy Q-learning in one jitted computation vmapped over seeds (``train_tabular`` gives the
+update and the shape of a run), with the greedy-success checks and rollouts the maze
+experiment reads."""
 
 from __future__ import annotations
 
@@ -314,7 +292,19 @@ def _maze_key(env: Maze) -> tuple:
 
 def _make_train(env: Maze, config: QLearningConfig, limit: int, num_devices: int):
     """``(seeds int32 [S], params) -> (q [S,F,F,4], history [S,H,F,F,4], returns [S,E],
-    lengths [S,E], reached [S,E])``; ``S`` a multiple of ``num_devices``, split over them."""
+    lengths [S,E], reached [S,E])``; ``S`` a multiple of ``num_devices``, split over them.
+
+    Shape of a run, PureJaxRL's for tabular:
+
+    - ``episode(seed, q, e)`` is one episode of one seed: a reset, then a ``lax.scan`` over the
+      fixed ``max_steps_in_episode`` steps; a step after the episode ended changes nothing
+      (masking, not a ``lax.cond``, so ``vmap`` never runs two branches around the table).
+    - A ``lax.scan`` over blocks of ``history_every`` episodes, each a ``lax.scan`` over its
+      episodes, records a copy of every seed's table after each block.
+    - Every random draw of seed ``s`` in episode ``e`` comes from ``fold_in(key(s), e)``
+      (reset from ``fold_in(., 0)``, step ``t`` from ``fold_in(., t + 1)``): no key is carried,
+      and the episode index is unbatched, so seed ``s`` alone equals seed ``s`` in a batch.
+    """
     num_cells = env.num_free_cells
     every = config.history_every
     blocks = config.episodes // every
@@ -378,6 +368,21 @@ def train_tabular(
     devices: Sequence[jax.Device] | None = None,
 ) -> TabularResult:
     """Tabular Q-learning, one table per seed, all seeds in one jitted computation.
+
+    The update is the lecture's ``Q(s,a) += α (r + γ max_a' Q(s',a') − Q(s,a))``; the target is
+    ``r`` alone when the step terminates (the goal is absorbing) and bootstraps from the real
+    next state when the episode is cut by the time limit (truncation is not termination).
+    Actions are ε-greedy; ties among the greedy actions are broken uniformly at random (an
+    all-zero row would otherwise always pick "up").
+
+    The state is the lecture's four numbers ``(x, y, goal_x, goal_y)``, held as the pair of
+    free-cell indices ``(agent cell, goal cell)``: the table is ``float32 [F, F, 4]`` with
+    ``F = env.num_free_cells``, indexed ``[cell, goal, action]``. With a fixed goal only the
+    slice ``[:, goal_cell]`` is ever visited; with ``random_goal`` every slice is. With
+    ``sub_goal`` on, the table does not see whether the bonus was taken (as the observation
+    does not), so that setting is non-Markov for this learner too.
+
+    ``_make_train`` gives the shape of a run; seed ``s`` alone equals seed ``s`` in a batch.
 
     Args:
       config: the run's hyperparameters.

@@ -1,37 +1,8 @@
-"""``Acrobot-v1``: a pure-JAX port of Gymnasium's Acrobot (``SEED_SYSTEMS.md`` §5).
-
-Two links hang from a fixed pivot; the joint between them is driven with a torque of -1, 0
-or +1 (actions 0, 1, 2). The episode terminates when the free end rises above the pivot by
-more than one link length, ``-cos(θ1) - cos(θ1 + θ2) > 1``, with reward 0; every other step
-pays -1. Episodes are truncated after 500 steps.
-
-The transition is Gymnasium's (``gymnasium/envs/classic_control/acrobot.py``), term by term:
-the book dynamics (or the NeurIPS paper's with ``book_or_nips="nips"``), one classical RK4
-step over ``dt = 0.2`` exactly as Gymnasium's ``rk4`` takes it, the angles wrapped into
-``[-π, π]``, the velocities clipped to ``±4π`` and ``±9π``, and the reset drawn uniformly from
-``[-0.1, 0.1]^4``. The observation is ``float32 [cos θ1, sin θ1, cos θ2, sin θ2, dθ1, dθ2]``.
-
-Precision. The dynamics run in the dtype of the state: ``float32`` by default, ``float64``
-when JAX's x64 mode is on (``with jax.enable_x64(True):``; the reset then draws a float64
-state, and the observation is still float32). Gymnasium integrates in float64, and at high
-joint velocities its single RK4 step over ``dt = 0.2`` is badly conditioned: a rounding of
-1e-7 inside the step can move the next velocity by 1e-3. So:
-
-- in float64 the observations match Gymnasium's to 1e-5 on every state (measured: equal);
-- in float32 they match to 1e-5 on every state with ``|dθ2| <= 3π``, whatever the angles
-  and ``dθ1`` (worst 6e-6 over 10,000 states), and on every state a random policy visits;
-  over the whole state space about 3% of transitions miss 1e-5, all at ``|dθ2| > 3π``,
-  fewer than Gymnasium's own code computed in float32 misses (about 4%).
-
-Speed. The step computes the dynamics on per-environment scalars (no array per RK4 stage,
-the equations' constants once per step, ``sin θ1`` for Gymnasium's ``cos(θ1 - π/2)``), and
-builds the observation with one concatenate; it skips the torque-noise draw when the noise
-is off. ``benchmarks/env_throughput.py`` compares it with gymnax's Acrobot.
-
-The raw state ``[θ1, θ2, dθ1, dθ2]`` is Gymnasium's ``env.unwrapped.state``:
-``AcrobotState.from_raw(raw)`` builds a state from it and ``state.raw()`` returns it. The
-field names are gymnax's, so code written for gymnax's Acrobot state reads this one.
-"""
+"""``Acrobot-v1``: a pure-JAX port of Gymnasium's Acrobot (``docs/seed-systems.md`` §5): two
+links hang from a pivot, a torque of -1, 0 or +1 drives the joint between them, and an episode
+of at most 500 steps at -1 each ends when the free end swings a link's length above the pivot;
+the transition is Gymnasium's, term by term (``Acrobot`` gives it, its precision and its
+speed)."""
 
 from __future__ import annotations
 
@@ -111,6 +82,39 @@ class AcrobotParams(EnvParams):
 
 class Acrobot(Environment[AcrobotState, AcrobotParams]):
     """Gymnasium's ``Acrobot-v1`` in pure JAX; actions 0, 1, 2 apply torque -1, 0, +1.
+
+    The episode terminates when the free end rises above the pivot by more than one link
+    length, ``-cos(θ1) - cos(θ1 + θ2) > 1``, with reward 0; every other step pays -1. Episodes
+    are truncated after 500 steps.
+
+    The transition is Gymnasium's (``gymnasium/envs/classic_control/acrobot.py``), term by term:
+    the book dynamics (or the NeurIPS paper's with ``book_or_nips="nips"``), one classical RK4
+    step over ``dt = 0.2`` exactly as Gymnasium's ``rk4`` takes it, the angles wrapped into
+    ``[-π, π]``, the velocities clipped to ``±4π`` and ``±9π``, and the reset drawn uniformly
+    from ``[-0.1, 0.1]^4``. The observation is ``float32 [cos θ1, sin θ1, cos θ2, sin θ2, dθ1,
+    dθ2]``.
+
+    Precision. The dynamics run in the dtype of the state: ``float32`` by default, ``float64``
+    when JAX's x64 mode is on (``with jax.enable_x64(True):``; the reset then draws a float64
+    state, and the observation is still float32). Gymnasium integrates in float64, and at high
+    joint velocities its single RK4 step over ``dt = 0.2`` is badly conditioned: a rounding of
+    1e-7 inside the step can move the next velocity by 1e-3. So (``tests/test_acrobot.py``
+    checks each):
+
+    - in float64 the observations match Gymnasium's to 1e-5 on every state;
+    - in float32 they match to 1e-5 on every state with ``|dθ2| <= 3π``, whatever the angles
+      and ``dθ1``, and on every state a random policy visits; over the whole state space a few
+      percent of transitions miss 1e-5, all at ``|dθ2| > 3π``, fewer than Gymnasium's own code
+      computed in float32 misses.
+
+    Speed. The step computes the dynamics on per-environment scalars (no array per RK4 stage,
+    the equations' constants once per step, ``sin θ1`` for Gymnasium's ``cos(θ1 - π/2)``), and
+    builds the observation with one concatenate; it skips the torque-noise draw when the noise
+    is off. ``benchmarks/env_throughput.py`` compares it with gymnax's Acrobot.
+
+    The raw state ``[θ1, θ2, dθ1, dθ2]`` is Gymnasium's ``env.unwrapped.state``:
+    ``AcrobotState.from_raw(raw)`` builds a state from it and ``state.raw()`` returns it. The
+    field names are gymnax's, so code written for gymnax's Acrobot state reads this one.
 
     Static options: ``book_or_nips`` (``"book"``, Gymnasium's default, or ``"nips"``, the
     paper's equations without the ``dθ1² sin θ2`` term) and ``render_size`` (frame height and
@@ -316,8 +320,8 @@ def _observation(*values: jax.Array) -> jax.Array:
     """The values as ``float32 [..., 6]``.
 
     For the scalars of one environment (inside ``vmap``) this is ``jnp.array``, which
-    lowers to one fusible concatenate; ``jnp.stack`` would add a transpose that measured 25%
-    of a vmapped step.
+    lowers to one fusible concatenate; ``jnp.stack`` would add a transpose to every vmapped
+    step (its cost: docs/benchmarks.md, *One-off measurements*).
     """
     if all(jnp.ndim(v) == 0 for v in values):
         return jnp.array(values, dtype=jnp.float32)

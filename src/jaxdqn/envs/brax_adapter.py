@@ -1,103 +1,8 @@
-"""Brax environments with discrete actions: ``BraxDiscrete``, ``BraxReacher-v0``, ``BraxReach-v0``.
-
-``BraxDiscrete(brax_env_or_name, backend=..., bins=..., mode=..., max_steps_in_episode=...)``
-wraps a *raw* Brax environment (``brax.envs.get_environment(name, backend=...)`` or a
-``brax.envs.Env`` instance) as a jaxdqn ``Environment`` (gymnax v1.0 protocol, see
-``core.py``) with a ``Discrete`` action set. The choices:
-
-- **Actions.** Each action dimension takes a value from ``bins`` (default ``(-1, 0, 1)``:
-  Brax's actuators take controls in ``[-1, 1]`` and clip outside it). ``action_table`` (numpy
-  float32 ``[num_actions, action_size]``) lists the continuous action of every discrete one;
-  ``continuous_action(a)`` looks it up (jittable).
-
-  - ``mode="product"`` (default): every combination, ``len(bins) ** action_size`` actions,
-    in ``itertools.product`` order (the last dimension varies fastest). Refused with a
-    ``ValueError`` above ``MAX_PRODUCT_ACTIONS = 4096`` (a Q-network head that wide is not
-    what DQN is for; use ``"one_at_a_time"``).
-  - ``mode="one_at_a_time"``: the lecture's "which joint and by how much" (``SEED_SYSTEMS.md``
-    §2): one dimension takes a bin, the others are held at 0. When ``0`` is a bin, action 0
-    is the single no-op (all zeros) and action ``1 + j * (len(bins) - 1) + k`` sets dimension
-    ``j`` to the ``k``-th nonzero bin: ``action_size * (len(bins) - 1) + 1`` actions. The
-    ``action_size`` identical no-ops of a plain joint × bin table are merged into one, so no
-    two actions are the same. Without a ``0`` bin, action ``j * len(bins) + k`` sets dimension
-    ``j`` to ``bins[k]``: ``action_size * len(bins)`` actions.
-
-- **Episodes are jaxdqn's.** The adapter applies none of Brax's wrappers (``EpisodeWrapper``,
-  ``AutoResetWrapper``, ``VmapWrapper``...; a Brax env wrapped in one is refused): the time
-  limit is ``state.time`` against ``params.max_steps_in_episode``, and the base class resets
-  from a fresh key in the step that ends an episode, returning ``info["final_observation"]``.
-  The reset is computed lazily (``reset_lazily``): under ``vmap`` only in the steps where some
-  episode of the batch ended, so the adapter costs nothing measurable over Brax's own step.
-  Under ``jax.grad`` the adapted step does not differentiate (``custom_vmap``, which the lazy
-  reset uses, has no reverse-mode rule); DQN never differentiates an environment.
-- **Done mapping.** Brax's ``state.done`` (a float, set by a raw env on a real termination
-  such as a hopper falling) becomes ``terminated = done != 0``. A raw Brax env never
-  truncates (truncation is ``EpisodeWrapper``'s ``info["truncation"]``, not applied), so
-  ``truncated`` comes only from jaxdqn's time limit and the two are exclusive as the protocol
-  requires. The step key is unused: Brax's step is deterministic.
-- **State.** ``BraxEnvState.brax_state`` is Brax's ``State`` pytree (pipeline state, obs,
-  reward, done, metrics, info), ``time`` the step count. Brax's step updates
-  ``state.metrics`` in place, so the adapter hands it a copy of the dict; the stepped state's
-  leaves are cast to the dtypes of the state it came from, so a ``lax.scan`` carry keeps its
-  type whatever the env promotes. ``info`` holds Brax's ``metrics`` (reacher:
-  ``reward_dist``, ``reward_ctrl``).
-- **Observation** ``float32 [observation_size]``: Brax's ``state.obs`` cast to float32, declared
-  as ``Box(-OBSERVATION_BOUND, OBSERVATION_BOUND)`` with ``OBSERVATION_BOUND = 1e30``: Brax
-  declares no bounds, and the bound is finite because Gymnasium's ``check_env`` warns about
-  infinite ones (and a float32 ``Box.sample`` over ``±inf`` is nan). Envs whose observation is
-  a dict are refused.
-- **Reward** Brax's ``state.reward`` as float32.
-- **render** draws a top-down (``render_plane="xy"``; ``"xz"`` suits the planar walkers) frame
-  in pure JAX: the bodies of ``pipeline_state.x.pos`` as dots and every body-to-parent link
-  as a segment, ``uint8 [render_size, render_size, 3]``. With ``view_radius=None`` the view
-  follows the bodies (centred on their mean, scaled to fit); a number fixes it around the
-  origin. Every Brax pipeline has ``x``; a Brax env that runs none (``pipeline_state`` is
-  ``None``) draws no frames and says so with a ``TypeError``, as ``Environment.render`` does.
-- **Default backend: ``"spring"``.** Measured on the 2-core CPU at batch 64 on reacher:
-  spring ~84k steps/s, positional 33k, mjx 23k, generalized 10k; a jitted reset + step
-  compiled in 7 s with spring and 17 s with mjx (same loaded machine, one run each). DQN on CPU is paid in environment steps and
-  compiles, so spring wins. The maintenance argument does not separate them: Brax warns that
-  its System, pipelines *and environments* are unmaintained whatever the backend (the
-  warning comes from ``brax.io.mjcf.load``; the adapter silences that one warning, said
-  here once), and ``backend="mjx"`` still runs Brax's env code. Brax's own envs also raise
-  a DeprecationWarning (``Data.ncon``) each time a step is traced; the adapter silences it
-  around its calls into Brax. Pass ``backend="mjx"`` for
-  MuJoCo's physics (reacher's dynamics differ by backend: Brax sets gear 25 and a 5 ms
-  timestep × 4 frames for spring/positional, gear 200 and 10 ms × 2 frames otherwise).
-
-``BraxReacher-v0``: Brax's ``reacher`` through ``BraxDiscrete`` (Brax's reward and
-observation), ``product`` of ``(-1, 0, 1)`` = 9 actions, 50 steps per episode (Gymnasium's
-Reacher limit), the view fixed on the ±0.3 m arena with the fingertip (orange) and target (red).
-
-``BraxReach-v0``: the lecture's Reach task (``Reach-v0``, ``reach.py``) on Brax's reacher arm,
-moved by discretized torques instead of set on a grid of angles. What is the same: a planar
-2-link arm, its end point to a random target, the reward functions ``REWARD_FUNCTIONS``
-selected by ``reward_fn`` with distances in units of the reach (``negative_distance`` =
-``-d``, ``distance_improvement`` = ``d_prev - d``, ``sparse`` = ``d <= success_radius``),
-``success_radius = 0.1`` reaches, ``terminate_on_success`` (default off), the target drawn as
-the end point of a uniformly random joint configuration (always reachable), a random start
-drawn independently (``random_initial_joints``), and the first 8 observation entries
-``[cos θ0, cos θ1, sin θ0, sin θ1, target_x, target_y, end_x, end_y]`` with positions divided
-by the reach. What differs:
-
-- the arm is Brax's: links 0.1 m and 0.11 m (base to elbow, elbow to fingertip), reach
-  ``R = 0.21`` m; the elbow joint is limited to ``|θ1| <= 3.0`` rad (Reach-v0's wraps), so
-  target and start configurations draw ``θ0`` uniform in ``[-π, π)`` and ``θ1`` uniform in
-  ``[-3, 3]``; ``random_initial_joints=False`` starts stretched along +x (Reach-v0:
-  ``initial_joints``); the arm starts at rest;
-- actions are torques: ``mode="one_at_a_time"`` over bins ``(-1, -0.25, 0, 0.25, 1)`` by
-  default, 2 × 4 + 1 = 9 actions (Reach-v0: 2 joints × 5 increments = 10, two of them
-  identical no-ops); the arm has inertia, so the state includes velocity;
-- the observation has two more entries, the joint velocities ``qd / 10`` (rad/s ÷ 10),
-  bounded only by ``OBSERVATION_BOUND`` (10 entries; the first 8 in ``[-1, 1]``);
-- episodes last 50 steps (Reach-v0: 30): with Brax's dt of 0.02 s and spring's torques, a
-  half turn from rest to rest takes about 36 steps;
-- the end point is the simulated fingertip (Brax's ``x`` of the second link, offset 0.11 m),
-  not forward kinematics of the joint angles (spring's joints are stiff springs, so they
-  agree only approximately);
-- Brax's own reward (``-|tip - target| - |u|²`` in metres) is replaced, and the action cost
-  is dropped, as in Reach-v0.
-"""
+"""Brax environments with discrete actions: ``BraxDiscrete`` wraps a raw Brax environment as a
+jaxdqn ``Environment`` whose actions index a table of continuous controls, with jaxdqn's own
+episodes, time limit and lazy auto-reset; ``BraxReacher-v0`` is Brax's ``reacher`` through it,
+and ``BraxReach-v0`` the lecture's Reach task (``docs/seed-systems.md`` §2) on Brax's
+simulated reacher arm."""
 
 from __future__ import annotations
 
@@ -121,13 +26,13 @@ from flax import struct
 from jaxdqn.envs.core import Box, Environment, EnvParams, EnvState
 from jaxdqn.envs.reach import REWARD_FUNCTIONS, reward_fn_index
 
-#: The declared observation bound: finite (see the module docstring), far beyond physics.
+#: The declared observation bound: finite (see ``BraxDiscrete``), far beyond physics.
 OBSERVATION_BOUND = 1e30
 #: The most actions ``mode="product"`` may make.
 MAX_PRODUCT_ACTIONS = 4096
 MODES: tuple[str, ...] = ("product", "one_at_a_time")
 BACKENDS: tuple[str, ...] = ("spring", "positional", "generalized", "mjx")
-#: Spring: the fastest on CPU; see the module docstring.
+#: Spring: the fastest to step and compile on CPU (``BraxDiscrete`` says why).
 DEFAULT_BACKEND = "spring"
 #: Brax wrappers that own episodes, resets or batching: jaxdqn's protocol does these itself.
 REFUSED_WRAPPERS: tuple[str, ...] = (
@@ -154,7 +59,7 @@ def _quiet_brax_trace():
 def make_action_table(action_size: int, bins: Sequence[float], mode: str) -> np.ndarray:
     """The continuous action of every discrete action: float32 ``[num_actions, action_size]``.
 
-    See the module docstring for the order of each ``mode``.
+    See ``BraxDiscrete`` (*Actions*) for the order of each ``mode``.
     """
     bins = [float(b) for b in bins]
     if mode == "product":
@@ -289,14 +194,79 @@ class BraxParams(EnvParams):
 
 
 class BraxDiscrete(Environment[BraxEnvState, BraxParams]):
-    """A raw Brax env with discrete actions; see the module docstring for every choice.
+    """A raw Brax env with discrete actions.
 
-    ``brax_env_or_name``: a name for ``brax.envs.get_environment`` or a raw ``brax.envs.Env``.
-    ``backend``: Brax's physics pipeline for a name (default ``DEFAULT_BACKEND``); leave it out
-    with an env instance. ``bins``, ``mode``: the discretization. ``max_steps_in_episode``: the
-    default time limit (Brax's ``create`` default, 1000). ``render_size``, ``render_plane``
-    (``"xy"``, ``"xz"`` or ``"yz"``), ``view_radius`` (metres, or ``None`` to follow the
-    bodies): ``render``'s frame.
+    ``BraxDiscrete(brax_env_or_name, backend=..., bins=..., mode=..., max_steps_in_episode=...)``
+    wraps a *raw* Brax environment (``brax.envs.get_environment(name, backend=...)`` or a
+    ``brax.envs.Env`` instance) as a jaxdqn ``Environment`` (gymnax v1.0 protocol, see
+    ``core.py``) with a ``Discrete`` action set. The choices:
+
+    - **Actions.** Each action dimension takes a value from ``bins`` (default ``(-1, 0, 1)``:
+      Brax's actuators take controls in ``[-1, 1]`` and clip outside it). ``action_table`` (numpy
+      float32 ``[num_actions, action_size]``) lists the continuous action of every discrete one;
+      ``continuous_action(a)`` looks it up (jittable).
+
+      - ``mode="product"`` (default): every combination, ``len(bins) ** action_size`` actions,
+        in ``itertools.product`` order (the last dimension varies fastest). Refused with a
+        ``ValueError`` above ``MAX_PRODUCT_ACTIONS = 4096`` (a Q-network head that wide is not
+        what DQN is for; use ``"one_at_a_time"``).
+      - ``mode="one_at_a_time"``: the lecture's "which joint and by how much"
+        (``docs/seed-systems.md`` §2): one dimension takes a bin, the others are held at 0.
+        When ``0`` is a bin, action 0 is the single no-op (all zeros) and action
+        ``1 + j * (len(bins) - 1) + k`` sets dimension ``j`` to the ``k``-th nonzero bin:
+        ``action_size * (len(bins) - 1) + 1`` actions. The ``action_size`` identical no-ops of
+        a plain joint × bin table are merged into one, so no two actions are the same. Without
+        a ``0`` bin, action ``j * len(bins) + k`` sets dimension ``j`` to ``bins[k]``:
+        ``action_size * len(bins)`` actions.
+
+    - **Episodes are jaxdqn's.** The adapter applies none of Brax's wrappers (``EpisodeWrapper``,
+      ``AutoResetWrapper``, ``VmapWrapper``...; a Brax env wrapped in one is refused): the time
+      limit is ``state.time`` against ``params.max_steps_in_episode``, and the base class resets
+      from a fresh key in the step that ends an episode, returning ``info["final_observation"]``.
+      The reset is computed lazily (``reset_lazily``): under ``vmap`` only in the steps where some
+      episode of the batch ended, so the adapter costs nothing measurable over Brax's own step.
+      Under ``jax.grad`` the adapted step does not differentiate (``custom_vmap``, which the lazy
+      reset uses, has no reverse-mode rule); DQN never differentiates an environment.
+    - **Done mapping.** Brax's ``state.done`` (a float, set by a raw env on a real termination
+      such as a hopper falling) becomes ``terminated = done != 0``. A raw Brax env never
+      truncates (truncation is ``EpisodeWrapper``'s ``info["truncation"]``, not applied), so
+      ``truncated`` comes only from jaxdqn's time limit and the two are exclusive as the protocol
+      requires. The step key is unused: Brax's step is deterministic.
+    - **State.** ``BraxEnvState.brax_state`` is Brax's ``State`` pytree (pipeline state, obs,
+      reward, done, metrics, info), ``time`` the step count. Brax's step updates
+      ``state.metrics`` in place, so the adapter hands it a copy of the dict; the stepped state's
+      leaves are cast to the dtypes of the state it came from, so a ``lax.scan`` carry keeps its
+      type whatever the env promotes. ``info`` holds Brax's ``metrics`` (reacher:
+      ``reward_dist``, ``reward_ctrl``).
+    - **Observation** ``float32 [observation_size]``: Brax's ``state.obs`` cast to float32, declared
+      as ``Box(-OBSERVATION_BOUND, OBSERVATION_BOUND)`` with ``OBSERVATION_BOUND = 1e30``: Brax
+      declares no bounds, and the bound is finite because Gymnasium's ``check_env`` warns about
+      infinite ones (and a float32 ``Box.sample`` over ``±inf`` is nan). Envs whose observation is
+      a dict are refused.
+    - **Reward** Brax's ``state.reward`` as float32.
+    - **render** draws a top-down (``render_plane="xy"``; ``"xz"`` suits the planar walkers) frame
+      in pure JAX: the bodies of ``pipeline_state.x.pos`` as dots and every body-to-parent link
+      as a segment, ``uint8 [render_size, render_size, 3]``. With ``view_radius=None`` the view
+      follows the bodies (centred on their mean, scaled to fit); a number fixes it around the
+      origin. Every Brax pipeline has ``x``; a Brax env that runs none (``pipeline_state`` is
+      ``None``) draws no frames and says so with a ``TypeError``, as ``Environment.render`` does.
+    - **Default backend: ``"spring"``**, the fastest to step and to compile on a CPU, where DQN
+      is paid in environment steps and compilations (docs/benchmarks.md, *One-off
+      measurements*). Maintenance does not separate the backends: Brax warns that its
+      System, pipelines *and environments* are unmaintained whatever the backend (the warning
+      comes from ``brax.io.mjcf.load``; the adapter silences that one warning, said here
+      once), and ``backend="mjx"`` still runs Brax's env code. Brax's own envs also raise a
+      DeprecationWarning (``Data.ncon``) each time a step is traced; the adapter silences it
+      around its calls into Brax. Pass ``backend="mjx"`` for MuJoCo's physics (reacher's
+      dynamics differ by backend: Brax sets gear 25 and a 5 ms timestep × 4 frames for
+      spring/positional, gear 200 and 10 ms × 2 frames otherwise).
+
+    Arguments: ``brax_env_or_name``: a name for ``brax.envs.get_environment`` or a raw
+    ``brax.envs.Env``. ``backend``: Brax's physics pipeline for a name (default
+    ``DEFAULT_BACKEND``); leave it out with an env instance. ``bins``, ``mode``: the
+    discretization. ``max_steps_in_episode``: the default time limit (Brax's ``create``
+    default, 1000). ``render_size``, ``render_plane`` (``"xy"``, ``"xz"`` or ``"yz"``),
+    ``view_radius`` (metres, or ``None`` to follow the bodies): ``render``'s frame.
     """
 
     #: A Brax reset is a physics initialisation, near a step's cost: compute it only in the
@@ -472,7 +442,12 @@ def reacher_fingertip(pipeline_state: Any) -> jax.Array:
 
 
 class BraxReacher(BraxDiscrete):
-    """``BraxReacher-v0``: Brax's ``reacher`` discretized (see the module docstring)."""
+    """``BraxReacher-v0``: Brax's ``reacher`` discretized.
+
+    Brax's ``reacher`` through ``BraxDiscrete`` (Brax's reward and
+    observation), ``product`` of ``(-1, 0, 1)`` = 9 actions, 50 steps per episode (Gymnasium's
+    Reacher limit), the view fixed on the ±0.3 m arena with the fingertip (orange) and target (red).
+    """
 
     id = "BraxReacher-v0"
 
@@ -545,7 +520,37 @@ VELOCITY_SCALE = 0.1
 
 
 class BraxReach(BraxReacher):
-    """``BraxReach-v0``: Reach-v0's task on Brax's simulated reacher arm (module docstring)."""
+    """``BraxReach-v0``: Reach-v0's task on Brax's simulated reacher arm.
+
+    The lecture's Reach task (``Reach-v0``, ``reach.py``) on Brax's reacher arm,
+    moved by discretized torques instead of set on a grid of angles. What is the same: a planar
+    2-link arm, its end point to a random target, the reward functions ``REWARD_FUNCTIONS``
+    selected by ``reward_fn`` with distances in units of the reach (``negative_distance`` =
+    ``-d``, ``distance_improvement`` = ``d_prev - d``, ``sparse`` = ``d <= success_radius``),
+    ``success_radius = 0.1`` reaches, ``terminate_on_success`` (default off), the target drawn as
+    the end point of a uniformly random joint configuration (always reachable), a random start
+    drawn independently (``random_initial_joints``), and the first 8 observation entries
+    ``[cos θ0, cos θ1, sin θ0, sin θ1, target_x, target_y, end_x, end_y]`` with positions divided
+    by the reach. What differs:
+
+    - the arm is Brax's: links 0.1 m and 0.11 m (base to elbow, elbow to fingertip), reach
+      ``R = 0.21`` m; the elbow joint is limited to ``|θ1| <= 3.0`` rad (Reach-v0's wraps), so
+      target and start configurations draw ``θ0`` uniform in ``[-π, π)`` and ``θ1`` uniform in
+      ``[-3, 3]``; ``random_initial_joints=False`` starts stretched along +x (Reach-v0:
+      ``initial_joints``); the arm starts at rest;
+    - actions are torques: ``mode="one_at_a_time"`` over bins ``(-1, -0.25, 0, 0.25, 1)`` by
+      default, 2 × 4 + 1 = 9 actions (Reach-v0: 2 joints × 5 increments = 10, two of them
+      identical no-ops); the arm has inertia, so the state includes velocity;
+    - the observation has two more entries, the joint velocities ``qd / 10`` (rad/s ÷ 10),
+      bounded only by ``OBSERVATION_BOUND`` (10 entries; the first 8 in ``[-1, 1]``);
+    - episodes last 50 steps (Reach-v0: 30): with Brax's dt of 0.02 s and spring's torques, a
+      half turn from rest to rest takes about 36 steps;
+    - the end point is the simulated fingertip (Brax's ``x`` of the second link, offset 0.11 m),
+      not forward kinematics of the joint angles (spring's joints are stiff springs, so they
+      agree only approximately);
+    - Brax's own reward (``-|tip - target| - |u|²`` in metres) is replaced, and the action cost
+      is dropped, as in Reach-v0.
+    """
 
     id = "BraxReach-v0"
 

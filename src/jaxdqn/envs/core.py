@@ -1,23 +1,7 @@
-"""The environment protocol shared by every jaxdqn environment.
-
-It is gymnax's (v1.0) functional shape, so a gymnax environment drops in unchanged and a
-jaxdqn environment is usable by gymnax code:
-
-- ``env.reset(key, params) -> (obs, state)``
-- ``env.step(key, state, action, params) -> (obs, state, reward, terminated, truncated, info)``
-
-``step`` resets automatically when an episode ends (terminated or truncated). The reset is
-drawn from a fresh key split off the step key, so consecutive episodes start from different
-states. It is computed every step and selected where an episode ended, or, for an environment
-with ``reset_lazily = True``, only in steps where an episode of the batch ended
-(``reset_where``). The observation reached *before* the reset is returned as
-``info["final_observation"]``: a learner bootstraps from it on truncation.
-
-State and parameters are frozen pytrees (``flax.struct.dataclass``). Fields that may differ
-across a vmapped sweep (set points, reward weights, randomization flags) are array leaves of
-``EnvParams``; fields that change array shapes (maze size, image size, number of joints) are
-static: attributes of the environment object, fixed when it is made.
-"""
+"""The environment protocol shared by every jaxdqn environment: gymnax's (v1.0) functional
+``reset`` / ``step`` over frozen state and parameter pytrees, with an automatic reset in the
+step that ends an episode (``Environment`` says how), so that gymnax environments and jaxdqn
+environments are interchangeable."""
 
 from __future__ import annotations
 
@@ -127,9 +111,8 @@ def reset_where(pred: jax.Array, reset_fn: Callable, args: tuple, otherwise: Any
     the reset every step. Here a ``custom_vmap`` rule lifts the predicate through every vmapped
     axis, so the one ``lax.cond`` sits outside them all on ``any(pred)`` of the whole batch:
     the reset runs in the steps where some episode of the batch ended, for the whole batch,
-    and is skipped in the others. Measured on Brax's reacher at batch 64 (its reset is a
-    physics initialisation): the adapted step went from 0.81× Brax's raw step to ~1.0×
-    (``benchmarks/brax_throughput.py``). ``pred``: bool ``[]``; ``args`` and ``otherwise``:
+    and is skipped in the others (what that saves on Brax's reacher:
+    ``benchmarks/brax_throughput.py``). ``pred``: bool ``[]``; ``args`` and ``otherwise``:
     pytrees of one element's arrays; ``reset_fn(*args)`` has ``otherwise``'s structure.
     """
     depth = pred.ndim
@@ -159,17 +142,32 @@ def reset_where(pred: jax.Array, reset_fn: Callable, args: tuple, otherwise: Any
 class Environment(abc.ABC, Generic[TEnvState, TEnvParams]):
     """Base class of a pure-JAX environment (gymnax v1.0 protocol).
 
+    - ``env.reset(key, params) -> (obs, state)``
+    - ``env.step(key, state, action, params) -> (obs, state, reward, terminated, truncated, info)``
+
     Subclasses implement ``reset_env``, ``step_env``, ``default_params``, ``num_actions`` and
     ``observation_space`` (abstract) and ``render``; ``step`` adds the time limit and the
     auto-reset.
+
+    ``step`` resets automatically when an episode ends (terminated or truncated). The reset is
+    drawn from a fresh key split off the step key, so consecutive episodes start from different
+    states. It is computed every step and selected where an episode ended, or, for an
+    environment with ``reset_lazily = True``, only in steps where an episode of the batch ended
+    (``reset_where``). The observation reached *before* the reset is returned as
+    ``info["final_observation"]``: a learner bootstraps from it on truncation.
+
+    State and parameters are frozen pytrees (``flax.struct.dataclass``). Fields that may differ
+    across a vmapped sweep (set points, reward weights, randomization flags) are array leaves
+    of ``EnvParams``; fields that change array shapes (maze size, image size, number of joints)
+    are static: attributes of the environment object, fixed when it is made.
     """
 
     #: The registered id (``"Tank-v0"``); set by subclasses.
     id: str = ""
     #: Compute the reset only in steps where an episode of the batch ended (``reset_where``),
     #: instead of every step and selecting. For environments whose reset costs about what a step
-    #: does (Brax's physics initialisation). For a small state the select is as cheap: Tank,
-    #: 8 and 64 seeds, env steps per CPU-second changed by -9% and +4%, within the noise.
+    #: does (Brax's physics initialisation); for a small state the select is as cheap
+    #: (docs/design.md, *Lazy auto-reset*).
     reset_lazily: bool = False
 
     @property

@@ -1,44 +1,8 @@
-"""Gymnasium adapters: any jaxdqn (or gymnax) environment as a ``gymnasium.Env`` or ``VectorEnv``.
-
-Two classes, both with numpy in and out; reset, step and render are each compiled once per
-environment object (adapters made from the same id and overrides share one):
-
-- ``GymnasiumEnv``: one environment with Gymnasium's semantics: ``step`` does *not* reset;
-  the caller calls ``reset`` after ``terminated or truncated``.
-- ``JaxVectorEnv``: ``num_envs`` copies stepped by one jitted ``vmap`` of ``env.step``. The JAX
-  environment resets in the step that ends an episode, so the vector env declares
-  ``AutoresetMode.SAME_STEP`` and returns the observation reached before the reset in
-  ``info["final_obs"]`` (masked by ``info["_final_obs"]``), as ``gymnasium.vector`` defines it.
-
-``register_gymnasium_envs()`` (called by ``import jaxdqn``) registers every id of
-``jaxdqn.ENV_IDS`` as ``jaxdqn/<id>``::
-
-    import gymnasium, jaxdqn
-    env = gymnasium.make("jaxdqn/Tank-v0", render_mode="rgb_array", max_steps_in_episode=200)
-    envs = gymnasium.make_vec("jaxdqn/Tank-v0", num_envs=64)  # a JaxVectorEnv
-
-Keyword arguments other than ``render_mode`` are ``jaxdqn.make`` overrides. The time limit is
-the environment's own ``max_steps_in_episode``: the ids are registered without
-``max_episode_steps``, so Gymnasium adds no ``TimeLimit`` (which would mark an episode that
-terminates on its last step as truncated too, and would not follow an overridden
-``max_steps_in_episode``). Passing ``max_episode_steps`` to ``gymnasium.make`` adds one anyway;
-override ``max_steps_in_episode`` instead.
-
-Keys. ``reset(seed=s)`` sets the instance key to ``jax.random.key(s)``; every reset and step
-splits it (``key, subkey = jax.random.split(key)``) and hands ``subkey`` to ``env.reset`` or
-``env.step``. After an episode ends, ``reset()`` without a seed returns the reset that
-``env.step`` drew inside that last step, so one seeded ``GymnasiumEnv`` walks exactly the key
-path, and hence the episodes, of a JAX rollout of ``env.step`` from the same key; sub-env ``i``
-of ``JaxVectorEnv.reset(seed=s)`` is ``GymnasiumEnv.reset(seed=s + i)``, as in
-``gymnasium.vector.SyncVectorEnv``.
-
-Stable-Baselines3 (not a dependency) drives the single-env adapter through its own vector
-wrapper, ``DummyVecEnv([lambda: gymnasium.make("jaxdqn/Tank-v0")] * n)``, which resets each
-env itself. ``JaxVectorEnv`` is a ``gymnasium.vector.VectorEnv``, not an SB3 ``VecEnv``: a thin
-SB3 ``VecEnv`` around it would pass ``actions`` through, return its (already reset)
-observations, and copy ``info["final_obs"][i]`` into ``infos[i]["terminal_observation"]`` and
-``truncated[i]`` into ``infos[i]["TimeLimit.truncated"]`` for the envs in ``info["_final_obs"]``.
-"""
+"""Gymnasium adapters: any jaxdqn (or gymnax) environment as a ``gymnasium.Env``
+(``GymnasiumEnv``, no auto-reset) or a ``gymnasium.vector.VectorEnv`` (``JaxVectorEnv``, one
+jitted ``vmap``, ``SAME_STEP`` autoreset), numpy in and out, with every jaxdqn id registered as
+``jaxdqn/<id>`` (``register_gymnasium_envs``); reset, step and render are each compiled once
+per environment object (adapters made from the same id and overrides share one)."""
 
 from __future__ import annotations
 
@@ -222,6 +186,17 @@ class GymnasiumEnv(gymnasium.Env):
     next ``reset()``. ``render()`` after that last step shows the state before the reset, so
     that a recorded video ends on the episode's last frame. Stepping again without ``reset``
     continues from the reset state (with a warning); Gymnasium leaves that case undefined.
+
+    Keys. ``reset(seed=s)`` sets the instance key to ``jax.random.key(s)``; every reset and
+    step splits it (``key, subkey = jax.random.split(key)``) and hands ``subkey`` to
+    ``env.reset`` or ``env.step``. After an episode ends, ``reset()`` without a seed returns
+    the reset that ``env.step`` drew inside that last step, so one seeded ``GymnasiumEnv``
+    walks exactly the key path, and hence the episodes, of a JAX rollout of ``env.step`` from
+    the same key.
+
+    Stable-Baselines3 (not a dependency) drives this adapter through its own vector wrapper,
+    ``DummyVecEnv([lambda: gymnasium.make("jaxdqn/Tank-v0")] * n)``, which resets each env
+    itself.
     """
 
     metadata: dict[str, Any] = {  # noqa: RUF012 (gymnasium reads it from the class)
@@ -324,6 +299,14 @@ class JaxVectorEnv(gymnasium.vector.VectorEnv):
     ``reset(seed=s)`` seeds sub-env ``i`` with ``s + i`` (or ``seed[i]`` for a list);
     ``options={"reset_mask": mask}`` resets only the masked sub-envs. ``render()`` returns
     one frame per sub-env (a tuple, as ``SyncVectorEnv``); take ``[0]`` for the first.
+    Sub-env ``i`` of ``reset(seed=s)`` is ``GymnasiumEnv.reset(seed=s + i)``, as in
+    ``gymnasium.vector.SyncVectorEnv``.
+
+    This is a ``gymnasium.vector.VectorEnv``, not a Stable-Baselines3 ``VecEnv``: a thin SB3
+    ``VecEnv`` around it would pass ``actions`` through, return its (already reset)
+    observations, and copy ``info["final_obs"][i]`` into ``infos[i]["terminal_observation"]``
+    and ``truncated[i]`` into ``infos[i]["TimeLimit.truncated"]`` for the envs in
+    ``info["_final_obs"]``.
     """
 
     metadata: dict[str, Any] = {  # noqa: RUF012 (gymnasium reads it from the class)
@@ -452,6 +435,19 @@ class JaxVectorEnv(gymnasium.vector.VectorEnv):
 
 def register_gymnasium_envs() -> None:
     """Register every id of ``jaxdqn.ENV_IDS`` as ``jaxdqn/<id>``; repeated calls do nothing.
+
+    ``import jaxdqn`` calls it::
+
+        import gymnasium, jaxdqn
+        env = gymnasium.make("jaxdqn/Tank-v0", render_mode="rgb_array", max_steps_in_episode=200)
+        envs = gymnasium.make_vec("jaxdqn/Tank-v0", num_envs=64)  # a JaxVectorEnv
+
+    Keyword arguments other than ``render_mode`` are ``jaxdqn.make`` overrides. The time limit
+    is the environment's own ``max_steps_in_episode``: the ids are registered without
+    ``max_episode_steps``, so Gymnasium adds no ``TimeLimit`` (which would mark an episode that
+    terminates on its last step as truncated too, and would not follow an overridden
+    ``max_steps_in_episode``). Passing ``max_episode_steps`` to ``gymnasium.make`` adds one
+    anyway; override ``max_steps_in_episode`` instead.
 
     Ids whose module does not import yet are registered too: ``gymnasium.make`` raises the
     import error when such an id is made.

@@ -1,51 +1,8 @@
-"""``Maze-v0``: the lecture's grid maze for tabular Q-learning (``SEED_SYSTEMS.md`` §1).
-
-The agent walks a grid with walls from a start cell to a goal cell. It observes its own cell
-and the goal's cell, ``(x, y, goal_x, goal_y)`` as ``float32``; it moves up, down, left or
-right; it gets +10 at the goal and -0.1 on every other step; an episode ends at the goal or
-after 40 steps. The lecture's constructor was ``Maze(maze_layout, sub_goal=False,
-random_start=False, random_goal=False)``: here the layout (which fixes array shapes) is a
-constructor option and the three flags are array leaves of ``MazeParams``, so one vmapped
-sweep may mix them.
-
-Choices the lecture leaves open, made here:
-
-- Layout. Text, one line per row: ``#`` wall, ``.`` free, ``S`` start, ``G`` goal, ``K`` the
-  optional sub-goal; ``S``, ``G`` and ``K`` cells are free cells. Leading and trailing
-  whitespace of the text and of each line is ignored. The layout must be rectangular, hold
-  exactly one ``S``, exactly one ``G`` (so at least two free cells) and at most one ``K``,
-  and every free cell must be reachable from ``S`` (a randomly drawn start or goal could
-  otherwise be unsolvable). The lecture's layout is not in the document; the default,
-  ``layouts/default.txt``, is a 9 x 9 maze whose shortest ``S`` -> ``G`` path is 16 steps,
-  with ``K`` on a side corridor off that path; any two free cells are at most 20 steps apart,
-  so every random start/goal pair is solvable within the 40-step limit.
-- Coordinates. ``x`` is the column (0 at the left), ``y`` the row (0 at the top line of the
-  text). Actions: ``0`` up (``y - 1``), ``1`` down (``y + 1``), ``2`` left (``x - 1``),
-  ``3`` right (``x + 1``). A move into a wall or across the border leaves the agent in place
-  (and costs the step reward).
-- Reward. The step that enters the goal pays ``goal_reward`` (+10) alone, not
-  ``goal_reward + step_reward``, and terminates the episode; every other step pays
-  ``step_reward`` (-0.1). The episode is truncated after ``max_steps_in_episode`` (40)
-  steps; reaching the goal on the 40th step is a termination.
-- Sub-goal. The lecture names the flag ``sub_goal`` but never explains it. Here, with
-  ``sub_goal`` on, the first step of an episode that enters the ``K`` cell pays
-  ``sub_goal_reward`` in addition to that step's reward; later visits pay nothing extra. An
-  episode that starts on ``K`` (possible with ``random_start``) counts it as visited. The
-  state keeps a ``sub_goal_visited`` flag but the observation stays the lecture's four
-  numbers, so with ``sub_goal`` on the observation is non-Markov until the bonus is taken
-  (the same cell is worth more before than after); afterwards it is Markov again. With
-  ``sub_goal`` off, ``K`` is an ordinary free cell. A goal drawn onto ``K`` by
-  ``random_goal`` pays both rewards on the step that enters it.
-- Randomization, drawn from the reset key of every episode, uniformly over free cells:
-  ``random_goal`` draws the goal (excluding the layout's ``S`` when the start is fixed);
-  ``random_start`` draws the start among the free cells other than the goal. With both,
-  the pair is uniform over all ordered pairs of distinct free cells. With neither, the
-  episode runs from ``S`` to ``G``. The start is never the goal.
-
-For tabular Q-learning the environment numbers its free cells in row-major order:
-``free_cells[i]`` is the ``(x, y)`` of cell ``i``, ``cell_index(x, y)`` (jittable) the inverse,
-``num_free_cells`` their count.
-"""
+"""``Maze-v0``: the lecture's grid maze for tabular Q-learning (``docs/seed-systems.md`` §1):
+an agent walks a walled grid from a start cell to a goal cell, observing ``(x, y, goal_x,
+goal_y)``, with +10 at the goal, -0.1 per other step and 40 steps per episode; the start and
+goal may be drawn every episode (``Maze`` gives the rules and the choices the lecture leaves
+open)."""
 
 from __future__ import annotations
 
@@ -166,14 +123,57 @@ def parse_layout(layout: str) -> list[str]:
 class Maze(Environment[MazeState, MazeParams]):
     """The lecture's grid maze; actions ``0`` up, ``1`` down, ``2`` left, ``3`` right.
 
-    Static options: ``layout`` (text, see the module docstring; ``None`` is the shipped
+    The agent walks a grid with walls from a start cell to a goal cell. It observes its own cell
+    and the goal's cell, ``(x, y, goal_x, goal_y)`` as ``float32``; it moves up, down, left or
+    right; it gets +10 at the goal and -0.1 on every other step; an episode ends at the goal or
+    after 40 steps. The lecture's constructor is ``Maze(maze_layout, sub_goal=False,
+    random_start=False, random_goal=False)``: here the layout (which fixes array shapes) is a
+    constructor option and the three flags are array leaves of ``MazeParams``, so one vmapped
+    sweep may mix them.
+
+    Choices the lecture leaves open, made here:
+
+    - Layout. Text, one line per row: ``#`` wall, ``.`` free, ``S`` start, ``G`` goal, ``K`` the
+      optional sub-goal; ``S``, ``G`` and ``K`` cells are free cells. Leading and trailing
+      whitespace of the text and of each line is ignored. The layout must be rectangular, hold
+      exactly one ``S``, exactly one ``G`` (so at least two free cells) and at most one ``K``,
+      and every free cell must be reachable from ``S`` (a randomly drawn start or goal could
+      otherwise be unsolvable). The lecture's layout is not in the document; the default,
+      ``layouts/default.txt``, is a 9 x 9 maze whose shortest ``S`` -> ``G`` path is 16 steps,
+      with ``K`` on a side corridor off that path; any two free cells are at most 20 steps apart,
+      so every random start/goal pair is solvable within the 40-step limit.
+    - Coordinates. ``x`` is the column (0 at the left), ``y`` the row (0 at the top line of the
+      text). Actions: ``0`` up (``y - 1``), ``1`` down (``y + 1``), ``2`` left (``x - 1``),
+      ``3`` right (``x + 1``). A move into a wall or across the border leaves the agent in place
+      (and costs the step reward).
+    - Reward. The step that enters the goal pays ``goal_reward`` (+10) alone, not
+      ``goal_reward + step_reward``, and terminates the episode; every other step pays
+      ``step_reward`` (-0.1). The episode is truncated after ``max_steps_in_episode`` (40)
+      steps; reaching the goal on the 40th step is a termination.
+    - Sub-goal. The lecture names the flag ``sub_goal`` but never explains it. Here, with
+      ``sub_goal`` on, the first step of an episode that enters the ``K`` cell pays
+      ``sub_goal_reward`` in addition to that step's reward; later visits pay nothing extra. An
+      episode that starts on ``K`` (possible with ``random_start``) counts it as visited. The
+      state keeps a ``sub_goal_visited`` flag but the observation stays the lecture's four
+      numbers, so with ``sub_goal`` on the observation is non-Markov until the bonus is taken
+      (the same cell is worth more before than after); afterwards it is Markov again. With
+      ``sub_goal`` off, ``K`` is an ordinary free cell. A goal drawn onto ``K`` by
+      ``random_goal`` pays both rewards on the step that enters it.
+    - Randomization, drawn from the reset key of every episode, uniformly over free cells:
+      ``random_goal`` draws the goal (excluding the layout's ``S`` when the start is fixed);
+      ``random_start`` draws the start among the free cells other than the goal. With both,
+      the pair is uniform over all ordered pairs of distinct free cells. With neither, the
+      episode runs from ``S`` to ``G``. The start is never the goal.
+
+    Static options: ``layout`` (text, see *Layout* above; ``None`` is the shipped
     default) and ``cell_px`` (pixels per cell side in ``render``).
 
     Static arrays, fixed by the layout (numpy):
 
     - ``wall_mask``: ``bool [height, width]``, indexed ``[y, x]``.
     - ``free_cells``: ``int32 [num_free_cells, 2]``, the ``(x, y)`` of each free cell in
-      row-major order; ``cell_index(x, y)`` is the inverse.
+      row-major order (the numbering tabular Q-learning uses); ``cell_index(x, y)``
+      (jittable) is the inverse.
     - ``start_cell``, ``goal_cell``: ``(x, y)`` of ``S`` and ``G``; ``sub_goal_cell``: of ``K``,
       or ``None`` when the layout has none.
     """

@@ -1,69 +1,7 @@
-"""``Reach-v0`` / ``ReachImage-v0``: the lecture's multi-joint reaching task (``SEED_SYSTEMS.md`` §2).
-
-A planar arm of ``num_joints`` revolute joints, its base at the origin, must bring its end
-point to a target. The lecture fixes: the objective (minimize the target–end-point
-distance), discrete joint states, "which joint to move and by how much" with 5 increments ×
-2 joints = 10 actions, a vector or an image state (``use_image_state``), several reward
-functions to compare, and 30 steps per episode. Everything else it leaves open; the choices
-made here:
-
-- **Kinematics.** Link ``k`` (length ``link_lengths[k]``) is rotated by joint ``k`` relative
-  to link ``k-1``; link 0 relative to the x axis. ``forward_kinematics`` returns the base, the
-  joint positions and the end point. Default: 2 links of 0.5, so the reach is 1.0.
-- **Discrete joints.** A joint's state is an integer index on a grid of ``angle_resolution``
-  steps per full turn (default 72 = 5°); angle = ``2π · index / angle_resolution``.
-- **Wrap-around, no joint limits.** Angles wrap modulo a full turn: the joint space is a
-  torus, there are no boundary states where an action silently does nothing, and the
-  cos/sin observation is continuous across the wrap.
-- **Actions** are joint × increment: action ``a`` adds ``increments[a % len(increments)]``
-  grid steps to joint ``a // len(increments)``; ``num_actions = num_joints *
-  len(increments)``. Default increments ``(-4, -1, 0, +1, +4)`` (±20°, ±5°, hold): the
-  coarse ±4 crosses half a turn in 9 moves and ±1 finishes, so any configuration of a
-  2-joint arm is at most 20 moves from any other, inside the 30-step episode; one ±1 move
-  of the base joint shifts the end point by at most ``2 R sin 2.5° ≈ 0.087 <
-  success_radius`` (``R`` the reach), so fine moves can settle inside the success
-  radius; ``0`` lets an arm that has arrived stay there (the negative-distance reward is
-  paid every step). Keeping the ``0`` in every joint's block gives ``num_joints``
-  identical no-op actions; that keeps the lecture's uniform joint × increment table.
-  Actions outside ``[0, num_actions)`` are undefined.
-- **Targets are always reachable.** Every reset draws a joint configuration uniformly from
-  the grid (``state.target_joints``) and takes its end point as the target. The target is
-  therefore exactly reachable (distance 0) and its distribution is that of the end point
-  of a uniformly random arm, not uniform over the disc. Grid indices are drawn as 32
-  random bits modulo ``angle_resolution`` (relative bias below ``angle_resolution /
-  2^32``): one threefry call, cheaper than ``jax.random.randint``, which matters because
-  the auto-reset evaluates ``reset_env`` on every step.
-- **Initial configuration.** ``random_initial_joints=True`` (default) draws it uniformly from
-  the grid, independently of the target, every episode; ``False`` starts from
-  ``initial_joints`` (default all 0: the arm stretched along +x). A start already within
-  ``success_radius`` is not redrawn.
-- **Rewards** (``reward_fn``, an index into ``REWARD_FUNCTIONS``; the name is accepted too),
-  with ``d`` the distance after the step and ``d_prev`` before it, in the units of
-  ``link_lengths``: ``0 "negative_distance"`` = ``-d``; ``1 "distance_improvement"`` =
-  ``d_prev - d``; ``2 "sparse"`` = ``1.0`` if ``d <= success_radius`` else ``0.0``.
-  All are computed and one is selected with ``jnp`` so ``reward_fn`` can vary in a sweep.
-- **Termination.** ``terminate_on_success=False`` (default): every episode runs the 30
-  steps, as in the lecture. ``True`` terminates on the step that ends within
-  ``success_radius``. Truncation after ``max_steps_in_episode = 30`` steps.
-- **Vector observation** (``Reach-v0``), float32 ``[2 * num_joints + 4]``:
-  ``[cos θ_1 .. cos θ_n, sin θ_1 .. sin θ_n, target_x, target_y, end_x, end_y]`` with
-  ``θ_k`` the joint angles (relative, as in the state) and positions divided by the reach
-  ``sum(link_lengths)``, so every entry lies in ``[-1, 1]`` whatever the link lengths. The
-  end point is redundant with the angles but saves the network learning the kinematics.
-- **Image observation** (``ReachImage-v0``), uint8 ``[image_size, image_size, 2]``:
-  channel 0 the links as segments ``1.5 · image_size / 32`` pixels wide, channel 1 the
-  target as a disc of radius ``1.5 · image_size / 32`` pixels; edges anti-aliased
-  (coverage falls linearly over one pixel) so sub-pixel motion is visible. The square
-  ``[-1.1 R, 1.1 R]²`` (``R`` the reach) fills the image; +y is up: pixel ``(row, col)``
-  has its centre at ``x = ((col + 0.5) / S · 2 - 1) · 1.1 R``,
-  ``y = (1 - (row + 0.5) / S · 2) · 1.1 R``. Rendered in pure JAX from per-pixel distances
-  to the segments: elementwise ``S² · num_joints`` work, no loops over pixels.
-- cos and sin of grid angles come from tables computed once in float64, so the end point
-  agrees with ``forward_kinematics`` to float32 rounding and a step evaluates no
-  transcendental functions.
-- ``info`` carries ``"distance"`` (after the step) and ``"success"`` (``d <=
-  success_radius``) besides the protocol's ``"final_observation"``.
-"""
+"""``Reach-v0`` / ``ReachImage-v0``: the lecture's multi-joint reaching task
+(``docs/seed-systems.md`` §2): a planar arm on a grid of joint angles, moved one joint at a
+time, must bring its end point to a reachable target within 30 steps, seeing either a vector
+state or an image (``Reach`` gives the choices the lecture leaves open)."""
 
 from __future__ import annotations
 
@@ -78,7 +16,7 @@ from flax import struct
 
 from jaxdqn.envs.core import Box, Environment, EnvParams, EnvState
 
-#: Reward functions by index (``ReachParams.reward_fn``); see the module docstring.
+#: Reward functions by index (``ReachParams.reward_fn``); ``Reach`` defines them.
 REWARD_FUNCTIONS: tuple[str, ...] = ("negative_distance", "distance_improvement", "sparse")
 
 #: The world square drawn in an image is ``[-VIEW_MARGIN R, VIEW_MARGIN R]²``, ``R`` the reach.
@@ -194,7 +132,71 @@ def _coverage(distance: jax.Array, radius: float) -> jax.Array:
 
 
 class Reach(Environment[ReachState, ReachParams]):
-    """Planar ``num_joints``-link reaching arm; see the module docstring for every choice.
+    """Planar ``num_joints``-link reaching arm.
+
+    A planar arm of ``num_joints`` revolute joints, its base at the origin, must bring its end
+    point to a target. The lecture fixes: the objective (minimize the target–end-point
+    distance), discrete joint states, "which joint to move and by how much" with 5 increments ×
+    2 joints = 10 actions, a vector or an image state (``use_image_state``), several reward
+    functions to compare, and 30 steps per episode. Everything else it leaves open; the choices
+    made here:
+
+    - **Kinematics.** Link ``k`` (length ``link_lengths[k]``) is rotated by joint ``k`` relative
+      to link ``k-1``; link 0 relative to the x axis. ``forward_kinematics`` returns the base, the
+      joint positions and the end point. Default: 2 links of 0.5, so the reach is 1.0.
+    - **Discrete joints.** A joint's state is an integer index on a grid of ``angle_resolution``
+      steps per full turn (default 72 = 5°); angle = ``2π · index / angle_resolution``.
+    - **Wrap-around, no joint limits.** Angles wrap modulo a full turn: the joint space is a
+      torus, there are no boundary states where an action silently does nothing, and the
+      cos/sin observation is continuous across the wrap.
+    - **Actions** are joint × increment: action ``a`` adds ``increments[a % len(increments)]``
+      grid steps to joint ``a // len(increments)``; ``num_actions = num_joints *
+      len(increments)``. Default increments ``(-4, -1, 0, +1, +4)`` (±20°, ±5°, hold): the
+      coarse ±4 crosses half a turn in 9 moves and ±1 finishes, so any configuration of a
+      2-joint arm is at most 20 moves from any other, inside the 30-step episode; one ±1 move
+      of the base joint shifts the end point by at most ``2 R sin 2.5° ≈ 0.087 <
+      success_radius`` (``R`` the reach), so fine moves can settle inside the success
+      radius; ``0`` lets an arm that has arrived stay there (the negative-distance reward is
+      paid every step). Keeping the ``0`` in every joint's block gives ``num_joints``
+      identical no-op actions; that keeps the lecture's uniform joint × increment table.
+      Actions outside ``[0, num_actions)`` are undefined.
+    - **Targets are always reachable.** Every reset draws a joint configuration uniformly from
+      the grid (``state.target_joints``) and takes its end point as the target. The target is
+      therefore exactly reachable (distance 0) and its distribution is that of the end point
+      of a uniformly random arm, not uniform over the disc. Grid indices are drawn as 32
+      random bits modulo ``angle_resolution`` (relative bias below ``angle_resolution /
+      2^32``): one threefry call, cheaper than ``jax.random.randint``, which matters because
+      the auto-reset evaluates ``reset_env`` on every step.
+    - **Initial configuration.** ``random_initial_joints=True`` (default) draws it uniformly from
+      the grid, independently of the target, every episode; ``False`` starts from
+      ``initial_joints`` (default all 0: the arm stretched along +x). A start already within
+      ``success_radius`` is not redrawn.
+    - **Rewards** (``reward_fn``, an index into ``REWARD_FUNCTIONS``; the name is accepted too),
+      with ``d`` the distance after the step and ``d_prev`` before it, in the units of
+      ``link_lengths``: ``0 "negative_distance"`` = ``-d``; ``1 "distance_improvement"`` =
+      ``d_prev - d``; ``2 "sparse"`` = ``1.0`` if ``d <= success_radius`` else ``0.0``.
+      All are computed and one is selected with ``jnp`` so ``reward_fn`` can vary in a sweep.
+    - **Termination.** ``terminate_on_success=False`` (default): every episode runs the 30
+      steps, as in the lecture. ``True`` terminates on the step that ends within
+      ``success_radius``. Truncation after ``max_steps_in_episode = 30`` steps.
+    - **Vector observation** (``Reach-v0``), float32 ``[2 * num_joints + 4]``:
+      ``[cos θ_1 .. cos θ_n, sin θ_1 .. sin θ_n, target_x, target_y, end_x, end_y]`` with
+      ``θ_k`` the joint angles (relative, as in the state) and positions divided by the reach
+      ``sum(link_lengths)``, so every entry lies in ``[-1, 1]`` whatever the link lengths. The
+      end point is redundant with the angles but saves the network learning the kinematics.
+    - **Image observation** (``ReachImage-v0``), uint8 ``[image_size, image_size, 2]``:
+      channel 0 the links as segments ``1.5 · image_size / 32`` pixels wide, channel 1 the
+      target as a disc of radius ``1.5 · image_size / 32`` pixels; edges anti-aliased
+      (coverage falls linearly over one pixel) so sub-pixel motion is visible. The square
+      ``[-1.1 R, 1.1 R]²`` (``R`` the reach) fills the image; +y is up: pixel ``(row, col)``
+      has its centre at ``x = ((col + 0.5) / S · 2 - 1) · 1.1 R``,
+      ``y = (1 - (row + 0.5) / S · 2) · 1.1 R``. Rendered in pure JAX from per-pixel distances
+      to the segments: elementwise ``S² · num_joints`` work, no loops over pixels.
+    - cos and sin of grid angles come from tables computed once in float64, so the end point
+      agrees with ``forward_kinematics`` to float32 rounding and a step evaluates no
+      transcendental functions.
+    - ``info`` carries ``"distance"`` (after the step) and ``"success"`` (``d <=
+      success_radius``) besides the protocol's ``"final_observation"``.
 
     Static options (they change shapes): ``image_observation`` (set by the id),
     ``num_joints``, ``angle_resolution`` (grid steps per full turn), ``increments`` (grid
@@ -302,7 +304,7 @@ class Reach(Environment[ReachState, ReachParams]):
                 )
 
     def reset_env(self, key: jax.Array, params: ReachParams) -> tuple[jax.Array, ReachState]:
-        # Raw bits modulo the grid (see the module docstring): one threefry call.
+        # Raw bits modulo the grid: one threefry call (the class docstring, *Targets*).
         bits = jax.random.bits(key, (2, self.num_joints), jnp.uint32)
         target_joints, drawn = (bits % self.angle_resolution).astype(jnp.int32)
         fixed = jnp.asarray(params.initial_joints, jnp.int32)
@@ -385,7 +387,7 @@ class Reach(Environment[ReachState, ReachParams]):
         return jnp.clip(obs, -1.0, 1.0)
 
     def _to_pixels(self, xy: jax.Array, params: ReachParams, size: int) -> jax.Array:
-        """World (x, y) [..., 2] -> image (col, row) [..., 2]; see the module docstring."""
+        """World (x, y) [..., 2] -> image (col, row) [..., 2]; see *Image observation* above."""
         extent = VIEW_MARGIN * jnp.sum(jnp.asarray(params.link_lengths, jnp.float32))
         scale = size / (2.0 * extent)
         col = (xy[..., 0] + extent) * scale - 0.5

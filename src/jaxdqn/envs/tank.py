@@ -1,28 +1,7 @@
-"""``Tank-v0``: the CHEG305 report's water-tank level controller (``SEED_SYSTEMS.md`` §3).
-
-Dynamics: ``dh/dt = (F_in - a * F_out) / A`` with ``A = 10 m²``, ``F_in = 10 m³/min``,
-``F_out = 20 m³/min`` and the outlet valve ``a ∈ {0 closed, 1 open}`` (the action). One step
-is one minute. The right-hand side is constant over a step, so the report's ``odeint`` over
-``[0, 1]`` is exactly ``h += (F_in - a F_out) / A``: +1 m closed, -1 m open.
-
-Choices the report leaves open, made here:
-
-- Set point and initial height are drawn uniformly from the integers ``[20, 80]`` (the
-  report's ``random.randint(20, 80)``), independently, from the reset key of every episode.
-  ``set_point`` >= 0 in the parameters fixes the set point instead.
-- Reward is +1 when ``set_point - band <= h <= set_point + band`` (``band = 2``) after the
-  step, else 0. It is paid on every step including the 1000th; the report's code paid 0 on
-  its last step (its time-limit branch skipped the band test), so its maximum was 999.
-- The episode terminates when ``h <= 0`` or ``h >= 100`` and is truncated after
-  ``max_steps_in_episode = 1000`` steps.
-- ``torricelli=True`` replaces the constant outflow by the report's commented-out
-  ``a * A_out * sqrt(2 g h)`` (``A_out = 1``, ``g = 9.8``), integrated with RK4 over
-  ``torricelli_substeps`` substeps per minute (the right-hand side is no longer constant).
-- ``setpoint_change_step = t`` (>= 0) changes the set point to ``setpoint_change_value`` when
-  the episode's step counter reaches ``t``: the report's test uses ``t = 500``, value 55.
-
-All parameters are array leaves, so a sweep may vary any of them.
-"""
+"""``Tank-v0``: the CHEG305 report's water-tank level controller (``docs/seed-systems.md``
+§3): the level of a tank with a constant inflow and an on/off outlet valve, one step a minute,
+a reward of 1 for every minute within ±2 m of a set point (``Tank`` gives the dynamics and the
+choices the report leaves open)."""
 
 from __future__ import annotations
 
@@ -63,6 +42,29 @@ class TankParams(EnvParams):
 
 class Tank(Environment[TankState, TankParams]):
     """Water-tank level control; actions 0 = outlet closed, 1 = outlet open.
+
+    Dynamics: ``dh/dt = (F_in - a * F_out) / A`` with ``A = 10 m²``, ``F_in = 10 m³/min``,
+    ``F_out = 20 m³/min`` and the outlet valve ``a ∈ {0 closed, 1 open}`` (the action). One step
+    is one minute. The right-hand side is constant over a step, so the report's ``odeint`` over
+    ``[0, 1]`` is exactly ``h += (F_in - a F_out) / A``: +1 m closed, -1 m open.
+
+    Choices the report leaves open, made here:
+
+    - Set point and initial height are drawn uniformly from the integers ``[20, 80]`` (the
+      report's ``random.randint(20, 80)``), independently, from the reset key of every episode.
+      ``set_point`` >= 0 in the parameters fixes the set point instead.
+    - Reward is +1 when ``set_point - band <= h <= set_point + band`` (``band = 2``) after the
+      step, else 0. It is paid on every step including the 1000th; the report's code paid 0 on
+      its last step (its time-limit branch skips the band test), so its maximum is 999.
+    - The episode terminates when ``h <= 0`` or ``h >= 100`` and is truncated after
+      ``max_steps_in_episode = 1000`` steps.
+    - ``torricelli=True`` replaces the constant outflow by the report's commented-out
+      ``a * A_out * sqrt(2 g h)`` (``A_out = 1``, ``g = 9.8``), integrated with RK4 over
+      ``torricelli_substeps`` substeps per minute (the right-hand side is no longer constant).
+    - ``setpoint_change_step = t`` (>= 0) changes the set point to ``setpoint_change_value`` when
+      the episode's step counter reaches ``t``: the report's test uses ``t = 500``, value 55.
+
+    All parameters are array leaves, so a sweep may vary any of them.
 
     Static options: ``torricelli_substeps`` (RK4 substeps per step for the Torricelli
     outflow) and ``render_size`` (frame height and width in pixels).

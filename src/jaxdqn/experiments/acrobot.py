@@ -1,18 +1,10 @@
-"""Acrobot with DQN, Boltzmann against ε-greedy exploration (``SEED_SYSTEMS.md`` §5).
-
-The course paper trains one Keras-RL DQN with a Boltzmann policy (softmax over Q) and shows
-the score per episode becoming less negative. Here both explorations run over the same seeds
-on the pure-JAX ``Acrobot-v1`` with every other hyperparameter equal (those of the RL Zoo's
-Acrobot DQN, with two hidden layers of 64 as in the paper's MLP).
-
-Final score of a seed: the mean return of its last 10 training episodes (the paper's
-measure, under each method's own exploration), and, beside it, the greedy return over 10
-evaluation episodes (``jaxdqn.evaluate``'s measure), which compares the learned Q-functions alone.
-
-Writes: ``per_seed.csv``; ``score_per_episode.png`` (moving averages over 10 and 50
-episodes, mean over seeds with 95% intervals); ``learning_curve.png`` (return against
-environment steps); ``performance_profile.png``; ``summary.md``.
-"""
+"""Acrobot with DQN, Boltzmann against ε-greedy exploration (``docs/seed-systems.md`` §5): the
+course paper trains one Keras-RL DQN with a Boltzmann policy (softmax over Q) and shows the
+score per episode becoming less negative; here both explorations run over the same seeds on
+the pure-JAX ``Acrobot-v1`` with every other hyperparameter equal (the RL Zoo's Acrobot DQN,
+with two hidden layers of 64 as in the paper's MLP), and each seed is scored by the mean
+return of its last 10 training episodes (the paper's measure, under each method's own
+exploration) and by its greedy return over 10 evaluation episodes."""
 
 from __future__ import annotations
 
@@ -30,6 +22,7 @@ from jaxdqn.experiments.rollout import (
     make_evaluator,
     mean_difference_ci,
     plot_seed_curves,
+    plot_step_curves,
 )
 
 DEFAULT_SEEDS = 16
@@ -50,7 +43,8 @@ _BASE = DQNConfig(
     exploration_final_eps=0.1,
     net_arch=(64, 64),
 )
-#: ``full`` is the RL Zoo's budget for Acrobot (100,000 steps).
+#: ``full`` is this project's budget (the paper gives none), taken from the RL Zoo's Acrobot
+#: budget (100,000 steps).
 BUDGETS: dict[str, DQNConfig] = {
     "full": _BASE,
     "quick": _BASE.replace(total_timesteps=40_000),
@@ -89,37 +83,64 @@ def performance_profile(scores: np.ndarray, thresholds: np.ndarray, resamples: i
 
 
 def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
+    """Train both explorations, score every seed both ways, draw the figures, write the summary.
+
+    Writes ``per_seed.csv``; ``score_per_episode.png`` (moving averages over 10 and 50
+    episodes, mean over seeds with 95% intervals); ``learning_curve.png`` (return against
+    environment steps); ``performance_profile.png``; ``summary.md``.
+    """
     base = BUDGETS[scale]
+    results = _train_methods(out, base, seeds, progress)
+    final = {m: final_returns(r) for m, r in results.items()}
+    greedy = _greedy_returns(results)
+    _write_per_seed(out, results, final, greedy)
+    # Score per episode up to the episode every seed reached.
+    shortest = int(min(r.episode_counts.min() for r in results.values()))
+    _draw_score_per_episode(out, results, shortest)
+    _draw_learning_curve(out, results)
+    _draw_performance_profiles(out, final, greedy)
+    out.write_text("summary.md", _summary(scale, seeds, base, results, final, greedy, shortest))
+
+
+def _train_methods(out: Outputs, base: DQNConfig, seeds: int, progress: bool) -> dict:
+    """``{method: TrainResult}``: ``base`` with each of ``METHODS``' explorations."""
     results = {}
     for method, changes in METHODS.items():
         config = base.replace(**changes)
         results[method] = out.train_run(
             method, lambda c=config: jaxdqn.train(c, ENV_ID, seeds, progress=progress)
         )
+    return results
 
-    final = {m: final_returns(r) for m, r in results.items()}
-    # ``jaxdqn.evaluate``'s measure; both arms share the network, so one compilation.
+
+def _greedy_returns(results: dict) -> dict[str, np.ndarray]:
+    """``jaxdqn.evaluate``'s measure, ``{method: [S]}``: the mean greedy return over
+    ``EVAL_EPISODES`` episodes, which compares the learned Q-functions alone."""
+    # Both arms share the network, so one compilation.
     env = jaxdqn.make(ENV_ID)
     evaluate = make_evaluator(*env, greedy_policy(results["boltzmann"], env), EVAL_EPISODES)
-    greedy = {m: evaluate(r).mean(axis=1) for m, r in results.items()}
-    rows = []
-    for method, result in results.items():
-        rows.append(
-            pd.DataFrame(
-                {
-                    "exploration": method,
-                    "seed": result.seeds,
-                    "final_train_return": final[method],
-                    "greedy_eval_return": greedy[method],
-                    "train_episodes": result.episode_counts,
-                    "diverged": result.diverged,
-                }
-            )
+    return {m: evaluate(r).mean(axis=1) for m, r in results.items()}
+
+
+def _write_per_seed(out: Outputs, results: dict, final: dict, greedy: dict) -> None:
+    rows = [
+        pd.DataFrame(
+            {
+                "exploration": method,
+                "seed": result.seeds,
+                "final_train_return": final[method],
+                "greedy_eval_return": greedy[method],
+                "train_episodes": result.episode_counts,
+                "diverged": result.diverged,
+            }
         )
+        for method, result in results.items()
+    ]
     out.write_csv("per_seed.csv", pd.concat(rows, ignore_index=True))
 
-    # Score per episode: moving averages over episodes, up to the episode every seed reached.
-    shortest = int(min(r.episode_counts.min() for r in results.values()))
+
+def _draw_score_per_episode(out: Outputs, results: dict, shortest: int) -> None:
+    """The paper's figure: score per episode, as moving averages over 10 and 50 episodes."""
     fig, axes = plots.figure(6.0, 4.0, ncols=2)
     for ax, window in zip(axes[0], (10, 50), strict=True):
         curves = {
@@ -131,24 +152,20 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
     fig.suptitle("Acrobot-v1: score per episode, mean over seeds, 95% bootstrap interval")
     out.save_figure(fig, "score_per_episode.png")
 
+
+def _draw_learning_curve(out: Outputs, results: dict) -> None:
     fig, axes = plots.figure()
     grid = {m: plots.returns_on_grid(r, num_points=50) for m, r in results.items()}
-    steps = next(iter(grid.values()))[0]
-    plot_seed_curves(
-        axes[0, 0],
-        steps,
-        {LABELS[m]: curves for m, (_, curves) in grid.items()},
-        xlabel="environment steps",
-        ylabel="return",
-    )
+    plot_step_curves(axes[0, 0], grid, LABELS, ylabel="return")
     axes[0, 0].set_title("Acrobot-v1: training return against steps")
     out.save_figure(fig, "learning_curve.png")
 
+
+def _draw_performance_profiles(out: Outputs, final: dict, greedy: dict) -> None:
     thresholds = np.linspace(-500, 0, 101)
     fig, axes = plots.figure(9.0, 3.6, ncols=2)
-    for ax, (name, scores) in zip(
-        axes[0], (("last 10 training episodes", final), ("greedy evaluation", greedy)), strict=True
-    ):
+    measures = (("last 10 training episodes", final), ("greedy evaluation", greedy))
+    for ax, (name, scores) in zip(axes[0], measures, strict=True):
         for method, values in scores.items():
             fraction, low, high = performance_profile(values, thresholds)
             (line,) = ax.step(thresholds, fraction, where="post", label=LABELS[method])
@@ -160,10 +177,16 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
         ax.legend(fontsize=8)
     out.save_figure(fig, "performance_profile.png")
 
+
+def _summary(scale, seeds, base, results, final, greedy, shortest) -> str:
     summaries = {
         (kind, m): stats.summarize(values[m])
         for kind, values in (("final", final), ("greedy", greedy))
         for m in METHODS
+    }
+    differences = {
+        kind: mean_difference_ci(values["boltzmann"], values["epsilon_greedy"])
+        for kind, values in (("final", final), ("greedy", greedy))
     }
     lines = [
         f"# Acrobot-v1: Boltzmann vs ε-greedy DQN ({scale} scale, {seeds} seeds each)",
@@ -187,10 +210,6 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
             f"{summary['q25']:.1f} – {summary['q75']:.1f} | "
             f"{int(np.sum(results[method].diverged))} |"
         )
-    differences = {
-        kind: mean_difference_ci(values["boltzmann"], values["epsilon_greedy"])
-        for kind, values in (("final", final), ("greedy", greedy))
-    }
     lines += [
         "",
         "Difference of means, Boltzmann − ε-greedy, 95% bootstrap interval (seeds resampled "
@@ -206,7 +225,7 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
         "Figures: `score_per_episode.png`, `learning_curve.png`, `performance_profile.png`; "
         "per-seed numbers `per_seed.csv`.",
     ]
-    out.write_text("summary.md", "\n".join(lines) + "\n")
+    return "\n".join(lines) + "\n"
 
 
 def _finding(summaries, differences, results, shortest: int) -> str:

@@ -1,17 +1,12 @@
 """Acrobot both ways: Gymnasium's ``Acrobot-v1`` stepped on the host against jaxdqn's pure-JAX
-port, same config, same seeds (``SEED_SYSTEMS.md`` §5, and the seed-consistency study of §4).
-
-The two are the same dynamics (``tests/test_acrobot.py`` checks the step to 1e-5), but not the
-same random numbers: Gymnasium draws its resets from NumPy's generator, the port from JAX's,
-and the host trainer's actions are taken on the host's observations. So a seed's run differs
-between the two; what must agree is the distribution over seeds. The check: on a grid of
-environment steps, the 95% bootstrap interval of the difference of the two mean learning
-curves, and the same for each seed's final score and its episodes to solve
-(``seed_consistency.episodes_to_solve`` with Gymnasium's threshold for Acrobot, −100).
-
-Writes: ``per_seed.csv``; ``learning_curves.png`` (both curves with their 95% intervals, and
-their difference with its interval); ``episodes_to_solve.png``; ``summary.md``.
-"""
+port, same config, same seeds (``docs/seed-systems.md`` §5, and the seed-consistency study of
+§4). The two are the same dynamics (``tests/test_acrobot.py`` checks the step to 1e-5) but not
+the same random numbers (Gymnasium draws its resets from NumPy's generator, the port from
+JAX's, and the host trainer acts on the host's observations), so a seed's run differs between
+the two and what must agree is the distribution over seeds: on a grid of environment steps,
+the 95% bootstrap interval of the difference of the two mean learning curves, and the same
+for each seed's final score and its episodes to solve (``seed_consistency.episodes_to_solve``
+with Gymnasium's threshold for Acrobot, −100)."""
 
 from __future__ import annotations
 
@@ -26,7 +21,8 @@ from jaxdqn.experiments.rollout import (
     config_changes,
     format_ci,
     mean_difference_ci,
-    plot_seed_curves,
+    plot_seed_bars,
+    plot_step_curves,
 )
 from jaxdqn.experiments.seed_consistency import episodes_to_solve
 
@@ -55,53 +51,67 @@ def curve_differences(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
+    """Train both arms on the same seeds, compare them, draw the figures, write the summary.
+
+    Writes ``per_seed.csv``; ``learning_curves.png`` (both curves with their 95% intervals,
+    and their difference with its interval); ``episodes_to_solve.png``; ``summary.md``.
+    """
     config = BUDGETS[scale].replace(exploration="linear")
     results = {
         arm: out.train_run(arm, lambda env=env: jaxdqn.train(config, env, seeds, progress=progress))
         for arm, env in ARMS.items()
     }
-
-    rows, readings = [], {}
-    for arm, result in results.items():
-        counts = result.episode_counts
-        readings[arm] = np.array(
-            [
-                episodes_to_solve(result.episode_returns[s, : counts[s]], SOLVED, WINDOW)
-                for s in range(seeds)
-            ]
-        ).reshape(seeds, 2)
-        rows.append(
-            pd.DataFrame(
-                {
-                    "env": arm,
-                    "seed": result.seeds,
-                    "episodes": counts,
-                    "final_return": final_returns(result),
-                    "episodes_to_solve_avg100": readings[arm][:, 0],
-                    "episodes_to_solve_first": readings[arm][:, 1],
-                    "diverged": result.diverged,
-                    "wall_time_s": result.wall_time,
-                }
-            )
-        )
-    frame = pd.concat(rows, ignore_index=True)
-    out.write_csv("per_seed.csv", frame)
-
+    readings = {arm: _readings(result) for arm, result in results.items()}
+    _write_per_seed(out, results, readings)
     grid = {arm: plots.returns_on_grid(r, num_points=GRID_POINTS) for arm, r in results.items()}
-    steps = grid["jax"][0]
     difference = curve_differences(grid["gymnasium"][1], grid["jax"][1])
     defined = np.isfinite(difference[:, 1])
     excludes_zero = defined & ((difference[:, 1] > 0) | (difference[:, 2] < 0))
+    _draw_learning_curves(out, grid, difference, seeds)
+    fig, axes = plots.figure(6.4, 3.6)
+    bars = {LABELS[arm]: readings[arm][:, 0] for arm in ("gymnasium", "jax")}
+    ylabel = f"episodes until the mean of {WINDOW} ≥ {SOLVED:g}"
+    plot_seed_bars(axes[0, 0], results["jax"].seeds, bars, ylabel=ylabel)
+    out.save_figure(fig, "episodes_to_solve.png")
+    summary = _summary(config, scale, seeds, results, readings, excludes_zero, defined)
+    out.write_text("summary.md", summary)
 
+
+def _readings(result) -> np.ndarray:
+    """``[S, 2]``: each seed's ``(avg100, first)`` episodes to solve at Gymnasium's threshold."""
+    counts = result.episode_counts
+    readings = [
+        episodes_to_solve(result.episode_returns[s, : counts[s]], SOLVED, WINDOW)
+        for s in range(result.num_seeds)
+    ]
+    return np.array(readings).reshape(result.num_seeds, 2)
+
+
+def _write_per_seed(out: Outputs, results: dict, readings: dict) -> None:
+    rows = [
+        pd.DataFrame(
+            {
+                "env": arm,
+                "seed": result.seeds,
+                "episodes": result.episode_counts,
+                "final_return": final_returns(result),
+                "episodes_to_solve_avg100": readings[arm][:, 0],
+                "episodes_to_solve_first": readings[arm][:, 1],
+                "diverged": result.diverged,
+                "wall_time_s": result.wall_time,
+            }
+        )
+        for arm, result in results.items()
+    ]
+    out.write_csv("per_seed.csv", pd.concat(rows, ignore_index=True))
+
+
+def _draw_learning_curves(out: Outputs, grid: dict, difference: np.ndarray, seeds: int) -> None:
+    """Both mean learning curves, and their difference with its 95% interval."""
     fig, axes = plots.figure(6.0, 4.0, ncols=2)
-    plot_seed_curves(
-        axes[0, 0],
-        steps,
-        {LABELS[arm]: curves for arm, (_, curves) in grid.items()},
-        xlabel="environment steps",
-        ylabel="episode return",
-    )
+    plot_step_curves(axes[0, 0], grid, LABELS, ylabel="episode return")
     axes[0, 0].set_title("mean over seeds, 95% bootstrap interval")
+    steps = grid["jax"][0]
     ax = axes[0, 1]
     ax.plot(steps, difference[:, 0], color="C2", label="Gymnasium − JAX")
     ax.fill_between(steps, difference[:, 1], difference[:, 2], color="C2", alpha=0.25)
@@ -113,21 +123,6 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
     ax.legend(fontsize=8)
     fig.suptitle(f"Acrobot-v1 both ways, {seeds} seeds, same config")
     out.save_figure(fig, "learning_curves.png")
-
-    fig, axes = plots.figure(6.4, 3.6)
-    ax = axes[0, 0]
-    x = np.arange(seeds)
-    for offset, arm in ((-0.2, "gymnasium"), (0.2, "jax")):
-        ax.bar(x + offset, np.nan_to_num(readings[arm][:, 0]), width=0.4, label=LABELS[arm])
-    ax.set_xticks(x, [str(int(s)) for s in results["jax"].seeds])
-    ax.set_xlabel("seed (no bar: not solved within the run)")
-    ax.set_ylabel(f"episodes until the mean of {WINDOW} ≥ {SOLVED:g}")
-    ax.grid(alpha=0.3, axis="y")
-    ax.legend(fontsize=8)
-    out.save_figure(fig, "episodes_to_solve.png")
-
-    summary = _summary(config, scale, seeds, results, readings, excludes_zero, defined)
-    out.write_text("summary.md", summary)
 
 
 def _summary(config, scale, seeds, results, readings, excludes_zero, defined) -> str:

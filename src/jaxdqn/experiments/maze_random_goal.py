@@ -1,32 +1,9 @@
-"""The lecture's questions 3 and 4 (``SEED_SYSTEMS.md`` §1): which needs more training
-samples on the maze, randomizing the start or randomizing the goal?
-
-Three settings of ``Maze-v0`` (default layout): ``fixed`` (start S, goal G), ``random_start``
-(a start drawn among the free cells each episode, goal G) and ``random_goal`` (start S, a goal
-drawn each episode), each learned by
-
-- tabular Q-learning (``jaxdqn.agents.tabular``), the lecture's learner, over a table
-  indexed by (agent cell, goal cell): ``TABULAR`` below. The lecture's own α, γ, ε are not in
-  the document; α = 0.5 suits a deterministic maze (α = 0.1 was measured here to need
-  several times more episodes), γ = 0.9, constant ε = 0.1.
-- DQN (``jaxdqn.train``) on the raw four-number observation ``(x, y, goal_x, goal_y)``:
-  ``dqn_config`` below — a 64-64 MLP, Adam 1e-3, γ = 0.9 like the table, 4 environment
-  copies per seed, an update every step on batches of 64 from a 50k buffer, a hard target
-  copy every 500 steps, ε linear from 1 to 0.05 over half the run.
-
-Budgets (``SCALES``): "full" is the lecture's 10000 episodes for the table and, for DQN, the
-same budget in steps, 10000 × 40 = 400k (the most steps 10000 episodes can take); "quick"
-is 4000 episodes (enough for the table to solve every goal in most seeds) and 40k DQN steps,
-a few minutes on 2 cores; "tiny" is seconds, for the tests.
-
-Success, the lecture's "can the final trajectory reach the goal", made exact: the greedy
-policy reaches the goal within 40 steps from every start the setting can draw (random
-start) or for every goal it can draw (random goal). Episodes-to-success is the first
-recorded table (every ``history_every`` episodes) whose greedy policy succeeds for all of
-them; a seed that never succeeds is counted at the budget (a lower bound) and reported.
-For DQN, success is measured on the final network only (``jaxdqn.q_values`` on every
-(cell, goal) observation).
-"""
+"""The lecture's questions 3 and 4 (``docs/seed-systems.md`` §1): which needs more training
+samples on the maze, randomizing the start or randomizing the goal? Three settings of
+``Maze-v0`` (default layout: ``fixed`` from S to G, ``random_start`` and ``random_goal``, each
+drawn every episode) are each learned by tabular Q-learning (the lecture's learner) and by DQN
+on the raw observation, over many seeds; the measure is the number of episodes until the
+greedy policy reaches the goal from every start, or for every goal, the setting can draw."""
 
 from __future__ import annotations
 
@@ -50,6 +27,9 @@ SETTINGS: dict[str, dict[str, bool]] = {
     "random_start": {"random_start": True},
     "random_goal": {"random_goal": True},
 }
+#: Tabular Q-learning over a table indexed by (agent cell, goal cell). The lecture's own α, γ,
+#: ε are not in the document; α = 0.5 suits a deterministic maze (α = 0.1 needs several times
+#: more episodes), γ = 0.9, constant ε = 0.1.
 TABULAR = QLearningConfig(alpha=0.5, gamma=0.9, epsilon_schedule="constant", epsilon=0.1)
 
 
@@ -61,6 +41,10 @@ class Scale:
     dqn_group: int = 8  # DQNConfig.seed_group_size
 
 
+#: "full" is the lecture's 10000 episodes for the table and, for DQN, the same budget in
+#: steps, 10000 × 40 = 400k (the most steps 10000 episodes can take); "quick" is 4000 episodes
+#: (enough for the table to solve every goal in most seeds) and 40k DQN steps; "tiny" is
+#: seconds, for the tests.
 SCALES = {
     "tiny": Scale(episodes=60, history_every=20, dqn_steps=2_000, dqn_group=2),
     "quick": Scale(episodes=4_000, history_every=50, dqn_steps=40_000),
@@ -69,6 +53,10 @@ SCALES = {
 
 
 def dqn_config(steps: int, seed_group_size: int = 8) -> DQNConfig:
+    """DQN on the raw four-number observation ``(x, y, goal_x, goal_y)``: a 64-64 MLP, Adam
+    1e-3, γ = 0.9 like the table, 4 environment copies per seed, an update every step on
+    batches of 64 from a 50k buffer, a hard target copy every 500 steps, ε linear from 1 to
+    0.05 over half the run."""
     return DQNConfig(
         seed_group_size=seed_group_size,
         total_timesteps=steps,
@@ -99,7 +87,12 @@ def _log(progress: bool, text: str) -> None:
 def episodes_to_success(history_success: np.ndarray, history_episodes: np.ndarray) -> np.ndarray:
     """``[S]``: first recorded episode whose greedy policy solves every pair (nan: never).
 
-    ``history_success``: ``bool [S, H, P]``."""
+    ``history_success``: ``bool [S, H, P]``. Success is the lecture's "can the final
+    trajectory reach the goal", made exact: the greedy policy reaches the goal within 40 steps
+    from every start the setting can draw (random start) or for every goal it can draw
+    (random goal), checked on every recorded table (every ``history_every`` episodes). A seed
+    that never succeeds is counted at the budget in the summary (a lower bound) and reported.
+    For DQN, success is read on the final network only."""
     solved = history_success.all(axis=-1)  # [S, H]
     first = np.argmax(solved, axis=1)
     return np.where(solved.any(axis=1), history_episodes[first], np.nan).astype(np.float64)
@@ -225,6 +218,13 @@ def _train_tabular(out: Outputs, name: str, config, env_pair, seeds: int) -> Tab
 
 
 def run(out: Outputs, seeds: int, scale: str, progress: bool = True) -> None:
+    """Both learners on the three settings, then the figures and the summary.
+
+    Writes ``metrics.csv`` (one row per learner, setting and seed), ``tabular_<setting>.npz``,
+    ``trajectories_tabular_<setting>.gif``, ``state_values_<setting>.gif``,
+    ``learning_curves.png``, ``greedy_success.png``, ``dqn_state_values.png``,
+    ``summary.json`` and ``summary.md``; the trained runs go to ``runs/``.
+    """
     import pandas as pd
 
     budget = SCALES[scale]
@@ -236,85 +236,20 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool = True) -> None:
     dqn_curves: dict[str, np.ndarray] = {}
     dqn_values: dict[str, np.ndarray] = {}
     envs = {}
-
     for setting, flags in SETTINGS.items():
-        env, params = make("Maze-v0", **flags)
-        envs[setting] = (env, params)
-        goal_cell = int(env.cell_index_map[env.goal_cell[1], env.goal_cell[0]])
-
-        # Tabular Q-learning.
+        env, params = envs[setting] = make("Maze-v0", **flags)
         _log(progress, f"{setting}: tabular Q-learning, {seeds} seeds × {config.episodes} episodes")
         result = _train_tabular(out, f"tabular_{setting}", config, (env, params), seeds)
         tab_results[setting] = result
-        history_success = tabular.greedy_success(result, (env, params), over_history=True)
-        tab_success[setting] = history_success
-        to_success = episodes_to_success(history_success, result.history_episodes)
-        final_success = history_success[:, -1].mean(axis=-1)
-        tail = max(1, config.episodes // 10)
-        for i, seed in enumerate(result.seeds):
-            rows.append(
-                {
-                    "learner": "tabular",
-                    "setting": setting,
-                    "seed": int(seed),
-                    "episodes_to_success": to_success[i],
-                    "solved_within_budget": bool(np.isfinite(to_success[i])),
-                    "final_success_fraction": float(final_success[i]),
-                    "mean_return_last_10pct": float(result.episode_returns[i, -tail:].mean()),
-                    "goal_rate_last_10pct": float(result.episode_reached_goal[i, -tail:].mean()),
-                    "episodes": config.episodes,
-                    "env_steps": int(result.episode_lengths[i].sum()),
-                }
-            )
-        out.write_npz(
-            f"tabular_{setting}.npz",
-            episode_returns=result.episode_returns,
-            episode_lengths=result.episode_lengths,
-            history_episodes=result.history_episodes,
-            history_success_fraction=history_success.mean(axis=-1),
-            history_state_values_goal_G=tabular.state_values(result.q_history, goal_cell),
-            episodes_to_success=to_success,
-        )
-        frames = trajectory_frames(
-            env,
-            params,
-            result,
-            {"early": 1, "middle": config.num_history // 2, "final": config.num_history - 1},
-        )
-        out.save_gif(frames, f"trajectories_tabular_{setting}.gif", fps=8)
-        out.save_gif(value_frames(env, result, goal_cell), f"state_values_{setting}.gif", fps=8)
-
-        # DQN on the same setting.
+        tab_success[setting] = _tabular_measures(out, setting, env, params, config, result, rows)
         _log(progress, f"{setting}: DQN, {seeds} seeds × {dqn.total_timesteps:,} steps")
         dqn_result = out.train_run(
             f"dqn_{setting}",
             lambda env=env, params=params: _train_dqn(dqn, env, params, seeds, progress),
         )
-        from jaxdqn.api import q_values
-
-        n = env.num_free_cells
-        q = q_values(dqn_result, all_observations(env).reshape(-1, 4), (env, params))
-        q = q.reshape(dqn_result.num_seeds, n, n, 4)
-        dqn_final = tabular.greedy_success_of_tables(env, params, q)  # [S, P]
-        dqn_values[setting] = q[:, :, goal_cell].max(axis=-1)  # [S, F]
-        counts = dqn_result.episode_counts
-        dqn_curves[setting] = plots.returns_by_episode(dqn_result, int(counts.min()))
-        for i, seed in enumerate(dqn_result.seeds):
-            returns = dqn_result.episode_returns[i, : counts[i]]
-            rows.append(
-                {
-                    "learner": "dqn",
-                    "setting": setting,
-                    "seed": int(seed),
-                    "episodes_to_success": np.nan,
-                    "solved_within_budget": bool(dqn_final[i].all()),
-                    "final_success_fraction": float(dqn_final[i].mean()),
-                    "mean_return_last_10pct": float(returns[-max(1, len(returns) // 10) :].mean()),
-                    "goal_rate_last_10pct": np.nan,
-                    "episodes": int(counts[i]),
-                    "env_steps": dqn.total_timesteps,
-                }
-            )
+        dqn_curves[setting], dqn_values[setting] = _dqn_measures(
+            setting, env, params, dqn, dqn_result, rows
+        )
 
     metrics = pd.DataFrame(rows)
     out.write_csv("metrics.csv", metrics)
@@ -324,6 +259,81 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool = True) -> None:
     out.write_text("summary.md", summary["text"])
 
 
+def _goal_cell(env) -> int:
+    """The free-cell index of the layout's goal ``G``."""
+    return int(env.cell_index_map[env.goal_cell[1], env.goal_cell[0]])
+
+
+def _tabular_measures(out: Outputs, setting: str, env, params, config, result, rows: list):
+    """Greedy success of every recorded table, ``bool [S, H, P]``; appends the setting's
+    metrics rows and writes its ``.npz`` and its two GIFs."""
+    goal_cell = _goal_cell(env)
+    history_success = tabular.greedy_success(result, (env, params), over_history=True)
+    to_success = episodes_to_success(history_success, result.history_episodes)
+    final_success = history_success[:, -1].mean(axis=-1)
+    tail = max(1, config.episodes // 10)
+    for i, seed in enumerate(result.seeds):
+        rows.append(
+            {
+                "learner": "tabular",
+                "setting": setting,
+                "seed": int(seed),
+                "episodes_to_success": to_success[i],
+                "solved_within_budget": bool(np.isfinite(to_success[i])),
+                "final_success_fraction": float(final_success[i]),
+                "mean_return_last_10pct": float(result.episode_returns[i, -tail:].mean()),
+                "goal_rate_last_10pct": float(result.episode_reached_goal[i, -tail:].mean()),
+                "episodes": config.episodes,
+                "env_steps": int(result.episode_lengths[i].sum()),
+            }
+        )
+    out.write_npz(
+        f"tabular_{setting}.npz",
+        episode_returns=result.episode_returns,
+        episode_lengths=result.episode_lengths,
+        history_episodes=result.history_episodes,
+        history_success_fraction=history_success.mean(axis=-1),
+        history_state_values_goal_G=tabular.state_values(result.q_history, goal_cell),
+        episodes_to_success=to_success,
+    )
+    stages = {"early": 1, "middle": config.num_history // 2, "final": config.num_history - 1}
+    frames = trajectory_frames(env, params, result, stages)
+    out.save_gif(frames, f"trajectories_tabular_{setting}.gif", fps=8)
+    out.save_gif(value_frames(env, result, goal_cell), f"state_values_{setting}.gif", fps=8)
+    return history_success
+
+
+def _dqn_measures(setting: str, env, params, dqn: DQNConfig, dqn_result, rows: list):
+    """``(returns by episode [S, E], max_a Q for goal G [S, F])`` of the final networks;
+    appends the setting's metrics rows (success read from ``jaxdqn.q_values`` on every
+    (cell, goal) observation)."""
+    from jaxdqn.api import q_values
+
+    n = env.num_free_cells
+    q = q_values(dqn_result, all_observations(env).reshape(-1, 4), (env, params))
+    q = q.reshape(dqn_result.num_seeds, n, n, 4)
+    dqn_final = tabular.greedy_success_of_tables(env, params, q)  # [S, P]
+    counts = dqn_result.episode_counts
+    for i, seed in enumerate(dqn_result.seeds):
+        returns = dqn_result.episode_returns[i, : counts[i]]
+        rows.append(
+            {
+                "learner": "dqn",
+                "setting": setting,
+                "seed": int(seed),
+                "episodes_to_success": np.nan,
+                "solved_within_budget": bool(dqn_final[i].all()),
+                "final_success_fraction": float(dqn_final[i].mean()),
+                "mean_return_last_10pct": float(returns[-max(1, len(returns) // 10) :].mean()),
+                "goal_rate_last_10pct": np.nan,
+                "episodes": int(counts[i]),
+                "env_steps": dqn.total_timesteps,
+            }
+        )
+    curves = plots.returns_by_episode(dqn_result, int(counts.min()))
+    return curves, q[:, :, _goal_cell(env)].max(axis=-1)
+
+
 def _train_dqn(config: DQNConfig, env, params, seeds: int, progress: bool):
     from jaxdqn.api import train
 
@@ -331,6 +341,12 @@ def _train_dqn(config: DQNConfig, env, params, seeds: int, progress: bool):
 
 
 def _figures(out, config, tab_results, tab_success, dqn_curves, dqn_values, envs) -> None:
+    _draw_learning_curves(out, config, tab_results, dqn_curves)
+    _draw_greedy_success(out, tab_results, tab_success)
+    _draw_dqn_values(out, dqn_values, envs)
+
+
+def _draw_learning_curves(out: Outputs, config, tab_results: dict, dqn_curves: dict) -> None:
     window = max(1, config.episodes // 50)
     fig, axes = plots.figure(ncols=2)
     curves = {
@@ -357,6 +373,8 @@ def _figures(out, config, tab_results, tab_success, dqn_curves, dqn_values, envs
     axes[0, 1].set_title("DQN")
     out.save_figure(fig, "learning_curves.png")
 
+
+def _draw_greedy_success(out: Outputs, tab_results: dict, tab_success: dict) -> None:
     fig, axes = plots.figure()
     any_result = next(iter(tab_results.values()))
     plots.plot_curves(
@@ -369,6 +387,8 @@ def _figures(out, config, tab_results, tab_success, dqn_curves, dqn_values, envs
     axes[0, 0].set_title("tabular Q-learning: greedy success")
     out.save_figure(fig, "greedy_success.png")
 
+
+def _draw_dqn_values(out: Outputs, dqn_values: dict, envs: dict) -> None:
     fig, axes = plots.figure(width=4.0, ncols=len(dqn_values))
     for ax, (name, values) in zip(axes[0], dqn_values.items(), strict=True):
         env = envs[name][0]
@@ -388,15 +408,26 @@ def _fmt(value: float, digits: int = 0) -> str:
 
 
 def _summary(metrics, config: QLearningConfig, dqn: DQNConfig, seeds: int, scale: str) -> dict:
-    table = metrics[metrics.learner == "tabular"]
+    """``{"numbers": summary.json's content, "text": summary.md}``."""
     numbers: dict[str, Any] = {
         "scale": scale,
         "seeds": seeds,
         "tabular_config": config.to_dict(),
         "dqn_config": dqn.to_dict(),
-        "tabular": {},
-        "dqn": {},
     }
+    table = metrics[metrics.learner == "tabular"]
+    tabular_lines, numbers["tabular"], censored = _tabular_table(table, config)
+    mean_ratio = ratio_interval(censored["random_goal"], censored["random_start"], np.mean)
+    iqm_ratio = ratio_interval(censored["random_goal"], censored["random_start"], iqm_along)
+    numbers["ratio_random_goal_over_random_start"] = {"mean": mean_ratio, "iqm": iqm_ratio}
+    goal_unsolved = int(
+        (
+            ~np.isfinite(
+                table[table.setting == "random_goal"].episodes_to_success.to_numpy(np.float64)
+            )
+        ).sum()
+    )
+    dqn_lines, numbers["dqn"] = _dqn_table(metrics[metrics.learner == "dqn"])
     lines = [
         "# Maze: random start vs random goal (lecture Exercise 1, questions 3 and 4)",
         "",
@@ -409,9 +440,35 @@ def _summary(metrics, config: QLearningConfig, dqn: DQNConfig, seeds: int, scale
         "or for every goal (random goal); a seed that never does is counted at the budget "
         f"({config.episodes:,}), so its setting's numbers are lower bounds.",
         "",
+        *tabular_lines,
+        "",
+        _verdict(mean_ratio, iqm_ratio, goal_unsolved)
+        + ". The lecture's answer is the same: with a random goal the table is "
+        "indexed by (position, goal), a 4-number state, instead of the position alone.",
+        "",
+        "## DQN (final network)",
+        "",
+        *dqn_lines,
+        "",
+        "Files: `learning_curves.png` (return per episode, mean and 95% interval over seeds), "
+        "`greedy_success.png`, `trajectories_tabular_<setting>.gif` (early / middle / final "
+        "stage, seed 0), `state_values_<setting>.gif` (max_a Q over the free cells for goal G "
+        "at every recorded episode, seed 0), `dqn_state_values.png`, `metrics.csv` (one row "
+        "per learner, setting and seed), `tabular_<setting>.npz`, `summary.json`; "
+        "the trained runs are in `runs/`.",
+        "",
+    ]
+    return {"numbers": numbers, "text": "\n".join(lines)}
+
+
+def _tabular_table(table, config: QLearningConfig) -> tuple[list[str], dict, dict]:
+    """The episodes-to-success table's lines, its numbers per setting, and each setting's
+    episodes to success with the unsolved seeds counted at the budget."""
+    lines = [
         "| setting | solved seeds | mean [95% CI] | IQM [95% CI] | median |",
         "|---|---|---|---|---|",
     ]
+    numbers: dict[str, Any] = {}
     censored: dict[str, np.ndarray] = {}
     for setting in SETTINGS:
         values = table[table.setting == setting].episodes_to_success.to_numpy(np.float64)
@@ -419,22 +476,17 @@ def _summary(metrics, config: QLearningConfig, dqn: DQNConfig, seeds: int, scale
         values = np.where(solved, values, config.episodes)
         censored[setting] = values
         s = stats.summarize(values)
-        numbers["tabular"][setting] = {**s, "solved_seeds": int(solved.sum())}
+        numbers[setting] = {**s, "solved_seeds": int(solved.sum())}
         lines.append(
             f"| {setting} | {solved.sum()}/{values.size} | {_fmt(s['mean'])} "
             f"[{_fmt(s['mean_ci'][0])}, {_fmt(s['mean_ci'][1])}] | {_fmt(s['iqm'])} "
             f"[{_fmt(s['iqm_ci'][0])}, {_fmt(s['iqm_ci'][1])}] | {_fmt(s['median'])} |"
         )
-    mean_ratio = ratio_interval(censored["random_goal"], censored["random_start"], np.mean)
-    iqm_ratio = ratio_interval(censored["random_goal"], censored["random_start"], iqm_along)
-    numbers["ratio_random_goal_over_random_start"] = {"mean": mean_ratio, "iqm": iqm_ratio}
-    goal_unsolved = int(
-        (
-            ~np.isfinite(
-                table[table.setting == "random_goal"].episodes_to_success.to_numpy(np.float64)
-            )
-        ).sum()
-    )
+    return lines, numbers, censored
+
+
+def _verdict(mean_ratio: tuple, iqm_ratio: tuple, goal_unsolved: int) -> str:
+    """Whether random goals needed more samples than random starts, from the ratio's interval."""
     if mean_ratio[1] > 1:
         verdict = (
             f"**Yes: random goals needed more samples than random starts**, "
@@ -457,22 +509,21 @@ def _summary(metrics, config: QLearningConfig, dqn: DQNConfig, seeds: int, scale
             f"; {goal_unsolved} random-goal seed(s) never succeeded within the budget, so the "
             "ratio is a lower bound"
         )
-    lines += [
-        "",
-        verdict + ". The lecture's answer is the same: with a random goal the table is "
-        "indexed by (position, goal), a 4-number state, instead of the position alone.",
-        "",
-        "## DQN (final network)",
-        "",
+    return verdict
+
+
+def _dqn_table(deep) -> tuple[list[str], dict]:
+    """The DQN table's lines and its numbers per setting."""
+    lines = [
         "| setting | seeds solving every start/goal | mean fraction solved | "
         "mean return, last 10% of episodes |",
         "|---|---|---|---|",
     ]
-    deep = metrics[metrics.learner == "dqn"]
+    numbers: dict[str, Any] = {}
     for setting in SETTINGS:
         part = deep[deep.setting == setting]
         fraction = part.final_success_fraction.to_numpy()
-        numbers["dqn"][setting] = {
+        numbers[setting] = {
             "solved_seeds": int(part.solved_within_budget.sum()),
             "final_success_fraction_mean": float(fraction.mean()),
             "mean_return_last_10pct": float(part.mean_return_last_10pct.mean()),
@@ -481,14 +532,4 @@ def _summary(metrics, config: QLearningConfig, dqn: DQNConfig, seeds: int, scale
             f"| {setting} | {int(part.solved_within_budget.sum())}/{len(part)} | "
             f"{fraction.mean():.2f} | {part.mean_return_last_10pct.mean():.2f} |"
         )
-    lines += [
-        "",
-        "Files: `learning_curves.png` (return per episode, mean and 95% interval over seeds), "
-        "`greedy_success.png`, `trajectories_tabular_<setting>.gif` (early / middle / final "
-        "stage, seed 0), `state_values_<setting>.gif` (max_a Q over the free cells for goal G "
-        "at every recorded episode, seed 0), `dqn_state_values.png`, `metrics.csv` (one row "
-        "per learner, setting and seed), `tabular_<setting>.npz`, `summary.json`; "
-        "the trained runs are in `runs/`.",
-        "",
-    ]
-    return {"numbers": numbers, "text": "\n".join(lines)}
+    return lines, numbers

@@ -1,22 +1,12 @@
-"""Reach: vector vs image states, and the 2×2 ablation of experience replay and target network.
-
-The lecture's Exercise 2 (``SEED_SYSTEMS.md`` §2) trains DQN on the reaching arm with vector
-states (``Reach-v0``) and image states (``ReachImage-v0``), each with experience replay (ER)
-and the target network (TN) switched on and off, and asks: are ER and TN more important for
-images? Its answer: with images the network is larger and learning less stable, so the
-stabilizing effects of ER and TN are larger. Here each of the 8 cells is one
-``jaxdqn.train`` over the same seeds; "ER off" trains on the latest batch of transitions
-only, "TN off" computes targets with the online network (``DQNConfig.replay`` and
-``target_network``).
-
-Final score of a seed: the greedy return (reward: negative distance per step, 30 steps) over
-10 evaluation episodes of its final network (``jaxdqn.evaluate``'s measure, computed with one
-compilation per state kind rather than one per cell; the episodes are other draws).
-
-Writes: ``per_seed.csv``; ``vec_reward_comparison.png`` and ``image_reward_comparison.png``
-(learning curves of the 4 cells, 95% intervals); ``{vec,image}_trajectories_ER_{b}_TN_{b}.gif``
-(a greedy episode of seed 0 of each cell); ``final_returns.png``; ``summary.md``.
-"""
+"""Reach: vector against image states, and the 2×2 ablation of experience replay (ER) and the
+target network (TN), from the lecture's Exercise 2 (``docs/seed-systems.md`` §2), which asks
+whether ER and TN matter more with images (its answer: yes, the larger image network learns
+less stably): each of the 8 cells (``Reach-v0`` / ``ReachImage-v0`` × ER on/off × TN on/off;
+"ER off" trains on the latest batch only, "TN off" bootstraps from the online network) is one
+``jaxdqn.train`` over the same seeds, and a seed's final score is the greedy return (negative
+distance per step, 30 steps) over 10 evaluation episodes of its final network
+(``jaxdqn.evaluate``'s measure, one compilation per state kind; the episodes are other
+draws)."""
 
 from __future__ import annotations
 
@@ -93,11 +83,36 @@ def cell_label(er: bool, tn: bool) -> str:
 
 
 def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
+    """Train the 8 cells, score them, draw the lecture's figures and write the summary.
+
+    Writes ``per_seed.csv``; ``vec_reward_comparison.png`` and ``image_reward_comparison.png``
+    (learning curves of the 4 cells, 95% intervals); ``{vec,image}_trajectories_ER_{b}_TN_{b}.gif``
+    (a greedy episode of seed 0 of each cell); ``final_returns.png``; ``summary.md``.
+    """
     base, image_size = SCALES[scale]
     envs = {
         "vec": jaxdqn.make("Reach-v0"),
         "image": jaxdqn.make("ReachImage-v0", image_size=image_size),
     }
+    results = _train_cells(out, base, envs, seeds, progress)
+    scores = _final_scores(results, envs)
+    summaries = {key: stats.summarize(values) for key, values in scores.items()}
+    vec_env, vec_params = envs["vec"]
+    random_score = rollout_returns(
+        vec_env, vec_params, random_policy(vec_env.num_actions), 100
+    ).mean()
+    _write_per_seed(out, results, scores)
+    _draw_reward_comparisons(out, results)
+    _draw_trajectories(out, results, envs)
+    _draw_final_returns(out, scores, summaries)
+    out.write_text(
+        "summary.md",
+        _summary(scale, seeds, base, image_size, results, scores, summaries, random_score),
+    )
+
+
+def _train_cells(out: Outputs, base: DQNConfig, envs: dict, seeds: int, progress: bool) -> dict:
+    """``{(kind, er, tn): TrainResult}``, one ``jaxdqn.train`` per cell over the same seeds."""
     results = {}
     for kind in KINDS:
         for er, tn in CELLS:
@@ -106,7 +121,11 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
                 cell_name(kind, er, tn),
                 lambda c=config, e=envs[kind]: jaxdqn.train(c, e, seeds, progress=progress),
             )
+    return results
 
+
+def _final_scores(results: dict, envs: dict) -> dict:
+    """``{cell: [S]}``: each seed's mean greedy return over ``EVAL_EPISODES`` episodes."""
     # One evaluator per state kind: the 4 cells of a kind share one compilation.
     evaluators = {
         kind: make_evaluator(
@@ -114,37 +133,32 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
         )
         for kind in KINDS
     }
-    scores = {key: evaluators[key[0]](result).mean(axis=1) for key, result in results.items()}
-    summaries = {key: stats.summarize(values) for key, values in scores.items()}
-    vec_env, vec_params = envs["vec"]
-    random_score = rollout_returns(
-        vec_env, vec_params, random_policy(vec_env.num_actions), 100
-    ).mean()
-    out.write_csv(
-        "per_seed.csv",
-        pd.concat(
-            [
-                pd.DataFrame(
-                    {
-                        "state": kind,
-                        "experience_replay": er,
-                        "target_network": tn,
-                        "seed": result.seeds,
-                        "greedy_eval_return": scores[kind, er, tn],
-                        "train_return_last50": [
-                            np.nanmean(result.episode_returns[s, max(0, c - 50) : c])
-                            for s, c in enumerate(result.episode_counts)
-                        ],
-                        "diverged": result.diverged,
-                    }
-                )
-                for (kind, er, tn), result in results.items()
-            ],
-            ignore_index=True,
-        ),
-    )
+    return {key: evaluators[key[0]](result).mean(axis=1) for key, result in results.items()}
 
-    # The lecture's figures: reward comparison per state kind, trajectory animation per cell.
+
+def _write_per_seed(out: Outputs, results: dict, scores: dict) -> None:
+    frames = [
+        pd.DataFrame(
+            {
+                "state": kind,
+                "experience_replay": er,
+                "target_network": tn,
+                "seed": result.seeds,
+                "greedy_eval_return": scores[kind, er, tn],
+                "train_return_last50": [
+                    np.nanmean(result.episode_returns[s, max(0, c - 50) : c])
+                    for s, c in enumerate(result.episode_counts)
+                ],
+                "diverged": result.diverged,
+            }
+        )
+        for (kind, er, tn), result in results.items()
+    ]
+    out.write_csv("per_seed.csv", pd.concat(frames, ignore_index=True))
+
+
+def _draw_reward_comparisons(out: Outputs, results: dict) -> None:
+    """The lecture's reward comparison, one figure per state kind, on a shared lower limit."""
     low = min(np.nanmin(plots.returns_on_grid(r, 40)[1]) for r in results.values())
     for kind in KINDS:
         fig, axes = plots.figure()
@@ -158,6 +172,10 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
         axes[0, 0].set_title(f"{ENV_IDS[kind]}: training return, mean over seeds, 95% interval")
         out.save_figure(fig, f"{kind}_reward_comparison.png")
 
+
+def _draw_trajectories(out: Outputs, results: dict, envs: dict) -> None:
+    """The lecture's trajectory animation: a greedy episode of seed 0 of every cell."""
+    for kind in KINDS:
         env, env_params = envs[kind]
         rollout = make_rollout(
             env, env_params, greedy_policy(results[kind, True, True], envs[kind])
@@ -167,20 +185,17 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
             episode = rollout(seed_params(results[kind, er, tn], 0), 7)
             out.save_gif(frames(episode), f"{kind}_trajectories_ER_{er}_TN_{tn}.gif", fps=6)
 
+
+def _draw_final_returns(out: Outputs, scores: dict, summaries: dict) -> None:
     fig, axes = plots.figure(8.0, 4.0)
     ax = axes[0, 0]
     for offset, kind in zip((-0.15, 0.15), KINDS, strict=True):
+        color = f"C{KINDS.index(kind)}"
         for x, (er, tn) in enumerate(CELLS):
             values = scores[kind, er, tn]
             summary = summaries[kind, er, tn]
             lo, hi = summary["mean_ci"]
-            ax.scatter(
-                np.full(values.size, x + offset),
-                values,
-                s=8,
-                alpha=0.4,
-                color=f"C{KINDS.index(kind)}",
-            )
+            ax.scatter(np.full(values.size, x + offset), values, s=8, alpha=0.4, color=color)
             ax.errorbar(
                 x + offset,
                 summary["mean"],
@@ -189,7 +204,7 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
                     [hi - summary["mean"] if np.isfinite(hi) else 0],
                 ],
                 fmt="o",
-                color=f"C{KINDS.index(kind)}",
+                color=color,
                 label=kind if x == 0 else None,
                 capsize=4,
             )
@@ -199,11 +214,6 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
     ax.grid(alpha=0.3)
     ax.legend(fontsize=8)
     out.save_figure(fig, "final_returns.png")
-
-    out.write_text(
-        "summary.md",
-        _summary(scale, seeds, base, image_size, results, scores, summaries, random_score),
-    )
 
 
 def _summary(scale, seeds, base, image_size, results, scores, summaries, random_score) -> str:
@@ -225,6 +235,7 @@ def _summary(scale, seeds, base, image_size, results, scores, summaries, random_
             f"{format_ci(summary, 'median', 2)} | {summary['q25']:.2f} – {summary['q75']:.2f} | "
             f"{int(np.sum(result.diverged))} | {result.wall_time:.0f} s |"
         )
+    drops = {kind: _drops(scores, kind) for kind in KINDS}
     lines += [
         "",
         "Drop from ER+TN: mean of ER+TN minus mean of the other cell, 95% bootstrap "
@@ -233,23 +244,12 @@ def _summary(scale, seeds, base, image_size, results, scores, summaries, random_
         "| state | ER+TN − neither | ER+TN − TN only (ER's effect) | ER+TN − ER only (TN's effect) |",
         "|---|---|---|---|",
     ]
-    drops = {}
-    for kind in KINDS:
-        full = scores[kind, True, True]
-        cells = {
-            "neither": scores[kind, False, False],
-            "no_er": scores[kind, False, True],
-            "no_tn": scores[kind, True, False],
-        }
-        drops[kind] = {name: mean_difference_ci(full, other) for name, other in cells.items()}
-        lines.append(
-            f"| {kind} | "
-            + " | ".join(
-                f"{d:+.2f} [{lo:+.2f}, {hi:+.2f}]"
-                for d, lo, hi in (drops[kind][n] for n in ("neither", "no_er", "no_tn"))
-            )
-            + " |"
-        )
+    lines += [
+        f"| {kind} | "
+        + " | ".join(_interval(drops[kind][n]) for n in ("neither", "no_er", "no_tn"))
+        + " |"
+        for kind in KINDS
+    ]
     gap = drop_difference_ci(scores)
     lines += ["", "## Finding", "", _finding(drops, gap, scores)]
     lines += [
@@ -259,6 +259,17 @@ def _summary(scale, seeds, base, image_size, results, scores, summaries, random_
         "each cell); per-seed numbers `per_seed.csv`.",
     ]
     return "\n".join(lines) + "\n"
+
+
+def _drops(scores: dict, kind: str) -> dict[str, tuple[float, float, float]]:
+    """ER+TN minus each other cell of ``kind``, with its 95% bootstrap interval."""
+    full = scores[kind, True, True]
+    cells = {
+        "neither": scores[kind, False, False],
+        "no_er": scores[kind, False, True],
+        "no_tn": scores[kind, True, False],
+    }
+    return {name: mean_difference_ci(full, other) for name, other in cells.items()}
 
 
 def drop_difference_ci(

@@ -1,9 +1,8 @@
-"""Helpers the experiments share: one episode of a policy, its frames, intervals on differences.
-
-A rollout runs one episode with the environment's ``step_env`` (no auto-reset), so the states
-it returns are the episode's own, up to the state it ended in; steps after a termination are
-masked. Everything runs in one jitted ``lax.scan``.
-"""
+"""Helpers the experiments share: one episode of a policy (``make_rollout``, one jitted
+``lax.scan`` of the environment's ``step_env``, no auto-reset, so the states are the
+episode's own and steps after a termination are masked), its frames, the returns of many
+episodes, intervals on differences, and the figures and summary lines every experiment draws
+alike."""
 
 from __future__ import annotations
 
@@ -17,9 +16,9 @@ import jax.numpy as jnp
 import numpy as np
 
 from jaxdqn.config import DQNConfig
-from jaxdqn.results import TrainResult
 from jaxdqn.inputs import resolve_env
 from jaxdqn.learner import make_plan
+from jaxdqn.results import TrainResult
 
 #: ``policy(params, obs, key) -> action``: a pure function of one observation.
 Policy = Callable[[Any, jax.Array, jax.Array], jax.Array]
@@ -117,6 +116,27 @@ def make_rollout(env: Any, env_params: Any, policy: Policy) -> Callable[[Any, in
     return episode
 
 
+def _episode_return(
+    env: Any, env_params: Any, policy: Policy, params: Any, key: jax.Array, num_steps: int
+) -> jax.Array:
+    """The undiscounted return of one episode of ``policy`` from a reset drawn with ``key``,
+    run for ``num_steps`` steps (rewards after a termination are masked); traceable."""
+    key_reset, key_steps = jax.random.split(key)
+    obs, state = env.reset_env(key_reset, env_params)
+
+    def step(carry, step_key):
+        obs, state, running, total = carry
+        key_act, key_env = jax.random.split(step_key)
+        action = policy(params, obs, key_act)
+        obs, state, reward, terminated, _ = env.step_env(key_env, state, action, env_params)
+        total = total + jnp.where(running, reward, 0.0)
+        return (obs, state, running & ~jnp.asarray(terminated, bool), total), None
+
+    init = (obs, state, jnp.bool_(True), jnp.float32(0.0))
+    (_, _, _, total), _ = jax.lax.scan(step, init, jax.random.split(key_steps, num_steps))
+    return total
+
+
 def rollout_returns(
     env: Any, env_params: Any, policy: Policy, episodes: int, seed: int = 0
 ) -> np.ndarray:
@@ -125,23 +145,9 @@ def rollout_returns(
 
     @jax.jit
     def run(keys):
-        def one(key):
-            key_reset, key_steps = jax.random.split(key)
-            obs, state = env.reset_env(key_reset, env_params)
-
-            def step(carry, step_key):
-                obs, state, running, total = carry
-                key_act, key_env = jax.random.split(step_key)
-                action = policy(None, obs, key_act)
-                obs, state, reward, terminated, _ = env.step_env(key_env, state, action, env_params)
-                total = total + jnp.where(running, reward, 0.0)
-                return (obs, state, running & ~jnp.asarray(terminated, bool), total), None
-
-            init = (obs, state, jnp.bool_(True), jnp.float32(0.0))
-            (_, _, _, total), _ = jax.lax.scan(step, init, jax.random.split(key_steps, num_steps))
-            return total
-
-        return jax.vmap(one)(keys)
+        return jax.vmap(lambda key: _episode_return(env, env_params, policy, None, key, num_steps))(
+            keys
+        )
 
     keys = jax.random.split(jax.random.key(seed), episodes)
     return np.asarray(run(keys), np.float64)
@@ -164,27 +170,9 @@ def make_evaluator(
     def run(params, seeds):
         def one_seed(p, seed):
             keys = jax.random.split(jax.random.fold_in(jax.random.key(seed), 2**30 + 1), episodes)
-
-            def one_episode(key):
-                key_reset, key_steps = jax.random.split(key)
-                obs, state = env.reset_env(key_reset, env_params)
-
-                def step(carry, step_key):
-                    obs, state, running, total = carry
-                    key_act, key_env = jax.random.split(step_key)
-                    action = policy(p, obs, key_act)
-                    obs, state, reward, terminated, _ = env.step_env(
-                        key_env, state, action, env_params
-                    )
-                    total = total + jnp.where(running, reward, 0.0)
-                    return (obs, state, running & ~jnp.asarray(terminated, bool), total), None
-
-                init = (obs, state, jnp.bool_(True), jnp.float32(0.0))
-                keys = jax.random.split(key_steps, num_steps)
-                (_, _, _, total), _ = jax.lax.scan(step, init, keys)
-                return total
-
-            return jax.vmap(one_episode)(keys)
+            return jax.vmap(
+                lambda key: _episode_return(env, env_params, policy, p, key, num_steps)
+            )(keys)
 
         return jax.vmap(one_seed)(params, seeds)
 
@@ -236,8 +224,33 @@ def plot_seed_curves(ax, x: np.ndarray, curves: dict[str, np.ndarray], **labels:
         plots.plot_curves(ax, x, curves, **labels)
 
 
-#: Named in every summary's config line, default or not: defaults that have changed (``net_init``
-#: was "lecun" until 2026-12-13), so that a summary says what trained it on its own.
+def plot_step_curves(
+    ax, grid: dict[str, tuple[np.ndarray, np.ndarray]], labels: dict[str, str], ylabel: str
+) -> None:
+    """Each run's return against environment steps, mean over seeds with its interval.
+
+    ``grid``: ``{name: plots.returns_on_grid(result, ...)}`` of runs of the same length (so
+    they share the steps); ``labels``: the legend entry of each name.
+    """
+    steps = next(iter(grid.values()))[0]
+    curves = {labels[name]: values for name, (_, values) in grid.items()}
+    plot_seed_curves(ax, steps, curves, xlabel="environment steps", ylabel=ylabel)
+
+
+def plot_seed_bars(ax, seeds: np.ndarray, bars: dict[str, np.ndarray], ylabel: str) -> None:
+    """Two bars per seed, ``bars`` ``{label: [S]}`` (nan: not solved, drawn as no bar)."""
+    x = np.arange(len(seeds))
+    for offset, (label, values) in zip((-0.2, 0.2), bars.items(), strict=True):
+        ax.bar(x + offset, np.nan_to_num(values, nan=0.0), width=0.4, label=label)
+    ax.set_xticks(x, [str(int(s)) for s in seeds])
+    ax.set_xlabel("seed (no bar: not solved within the run)")
+    ax.set_ylabel(ylabel)
+    ax.grid(alpha=0.3, axis="y")
+    ax.legend(fontsize=8)
+
+
+#: Named in every summary's config line, default or not: a default that can change between
+#: versions, so that a summary says on its own what trained it.
 ALWAYS_NAMED = ("net_init",)
 
 

@@ -1,14 +1,8 @@
-"""Tank level control with DQN (``SEED_SYSTEMS.md`` §3, the CHEG305 report), over many seeds.
-
-The report trains one Stable-Baselines3 DQN (default ``MlpPolicy``, 400,000 steps) and shows
-two test episodes scoring 968 and 927 of 1000, a random controller scoring 0, and a test in
-which the set point changes to 55 at t = 500. Here every seed is one such run; the score of a
-seed is its greedy return over 10 evaluation episodes (``jaxdqn.evaluate``).
-
-Writes: ``per_seed.csv``; ``level_random.png``, ``level_trained.png`` and
-``setpoint_change.png`` (level against time with the set point and its ±2 band);
-``learning_curve.png``; ``trained_episode.gif``; ``summary.md``.
-"""
+"""Tank level control with DQN (``docs/seed-systems.md`` §3, the CHEG305 report) over many
+seeds: every seed is one run of the report's Stable-Baselines3 DQN (default ``MlpPolicy``,
+400,000 steps at ``full`` scale), scored by its greedy return over 10 evaluation episodes
+(``jaxdqn.evaluate``), against the report's two test episodes (968 and 927 of 1000), its random
+controller (0) and its test of a set point that changes to 55 at t = 500."""
 
 from __future__ import annotations
 
@@ -100,75 +94,80 @@ def _median_seed(scores: np.ndarray) -> int:
 
 
 def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
+    """Train every seed, score it, draw the report's figures and write the summary.
+
+    Writes ``per_seed.csv``; ``level_random.png``, ``level_trained.png`` and
+    ``setpoint_change.png`` (level against time with the set point and its ±2 band);
+    ``learning_curve.png``; ``trained_episode.gif``; ``summary.md``.
+    """
     config = CONFIGS[scale]
     env, env_params = jaxdqn.make(ENV_ID)
     result = out.train_run("dqn", lambda: jaxdqn.train(config, ENV_ID, seeds, progress=progress))
-
     # Score of every seed: greedy return over EVAL_EPISODES fresh episodes.
     eval_returns = jaxdqn.evaluate(result, episodes=EVAL_EPISODES)
     scores = eval_returns.mean(axis=1)
-    summary = stats.summarize(scores)
-    above = float(np.mean(scores > SCORE_THRESHOLD))
     random_scores = rollout_returns(env, env_params, random_policy(env.num_actions), 100, seed=1)
+    _write_per_seed(out, result, eval_returns)
+    # The report's figures, for the best seed and for the seed with the median score.
+    shown = {"best": int(np.argmax(scores)), "median": _median_seed(scores)}
+    change = _draw_episodes(out, env, env_params, result, shown)
+    _draw_learning_curve(out, result, random_scores)
+    summary = _summary(scale, config, result, scores, random_scores, shown, change)
+    out.write_text("summary.md", summary)
 
+
+def _write_per_seed(out: Outputs, result, eval_returns: np.ndarray) -> None:
     counts = result.episode_counts
     last_train = np.array(
         [np.nanmean(result.episode_returns[s, max(0, c - 10) : c]) for s, c in enumerate(counts)]
     )
-    out.write_csv(
-        "per_seed.csv",
-        pd.DataFrame(
-            {
-                "seed": result.seeds,
-                "eval_score": scores,
-                "eval_min": eval_returns.min(axis=1),
-                "eval_max": eval_returns.max(axis=1),
-                "train_return_last10": last_train,
-                "train_episodes": counts,
-                "diverged": result.diverged,
-            }
-        ),
+    frame = pd.DataFrame(
+        {
+            "seed": result.seeds,
+            "eval_score": eval_returns.mean(axis=1),
+            "eval_min": eval_returns.min(axis=1),
+            "eval_max": eval_returns.max(axis=1),
+            "train_return_last10": last_train,
+            "train_episodes": counts,
+            "diverged": result.diverged,
+        }
     )
+    out.write_csv("per_seed.csv", frame)
 
-    # The report's figures, for the best seed and for the seed with the median score.
-    shown = {"best": int(np.argmax(scores)), "median": _median_seed(scores)}
+
+def _seed_name(result, shown: dict[str, int], which: str) -> str:
+    """``"best seed (3)"``: which of the shown seeds, and its seed number."""
+    return f"{which} seed ({int(result.seeds[shown[which]])})"
+
+
+def _draw_episodes(out: Outputs, env, env_params, result, shown: dict[str, int]) -> dict:
+    """The level figures and the best seed's animation, every episode from the same reset
+    key; returns the set-point-change episodes of the ``shown`` seeds (the summary reads
+    them)."""
     key = 1000
-    trained_rollout = make_rollout(env, env_params, greedy_policy(result))
     random_episode = make_rollout(env, env_params, random_policy(env.num_actions))(None, key)
     _save_level(out, [(random_episode, "Random controller")], "level_random.png")
-    trained = {
-        which: trained_rollout(seed_params(result, row), key) for which, row in shown.items()
-    }
-    _save_level(
-        out,
-        [(trained[w], f"DQN controller, {w} seed ({int(result.seeds[shown[w]])})") for w in shown],
-        "level_trained.png",
-    )
+    trained_rollout = make_rollout(env, env_params, greedy_policy(result))
+    trained = {w: trained_rollout(seed_params(result, row), key) for w, row in shown.items()}
+    panels = [(trained[w], f"DQN controller, {_seed_name(result, shown, w)}") for w in shown]
+    _save_level(out, panels, "level_trained.png")
+
     change_env, change_params = jaxdqn.make(
         ENV_ID, setpoint_change_step=CHANGE_STEP, setpoint_change_value=CHANGE_VALUE
     )
     change_rollout = make_rollout(change_env, change_params, greedy_policy(result))
-    change = {
-        which: change_rollout(seed_params(result, row), key + 1) for which, row in shown.items()
-    }
-    _save_level(
-        out,
-        [
-            (
-                change[w],
-                f"{w} seed ({int(result.seeds[shown[w]])}): set point → "
-                f"{CHANGE_VALUE:.0f} at t = {CHANGE_STEP}",
-            )
-            for w in shown
-        ],
-        "setpoint_change.png",
-    )
-    trained_episode = trained["best"]
-    # The best seed's episode, every 20th minute.
-    out.save_gif(
-        make_renderer(env, env_params)(trained_episode, every=20), "trained_episode.gif", fps=10
-    )
+    change = {w: change_rollout(seed_params(result, row), key + 1) for w, row in shown.items()}
+    title = f"set point → {CHANGE_VALUE:.0f} at t = {CHANGE_STEP}"
+    panels = [(change[w], f"{_seed_name(result, shown, w)}: {title}") for w in shown]
+    _save_level(out, panels, "setpoint_change.png")
 
+    # The best seed's episode, every 20th minute.
+    frames = make_renderer(env, env_params)(trained["best"], every=20)
+    out.save_gif(frames, "trained_episode.gif", fps=10)
+    return change
+
+
+def _draw_learning_curve(out: Outputs, result, random_scores: np.ndarray) -> None:
     steps, curves = plots.returns_on_grid(result, num_points=50)
     fig, axes = plots.figure()
     ax = axes[0, 0]
@@ -181,17 +180,12 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
     ax.set_title("Tank-v0: training return, mean over seeds, 95% bootstrap interval")
     out.save_figure(fig, "learning_curve.png")
 
+
+def _summary(scale, config, result, scores, random_scores, shown, change) -> str:
+    summary = stats.summarize(scores)
     iqr = f"{summary['q25']:.1f} – {summary['q75']:.1f}"
     n_above = int(np.sum(scores > SCORE_THRESHOLD))
-    if n_above == summary["num_seeds"]:
-        verdict = "every seed reproduces the report's result (a score above 900)"
-    elif n_above == 0:
-        verdict = "no seed reaches the report's score of 900 at this budget"
-    else:
-        verdict = (
-            f"{n_above} of {summary['num_seeds']} seeds reproduce the report's result "
-            "(a score above 900); the others do not"
-        )
+    above = float(np.mean(scores > SCORE_THRESHOLD))
     lines = [
         f"# Tank level control with DQN ({scale} scale, {result.num_seeds} seeds)",
         "",
@@ -214,22 +208,43 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
         "",
         "## Finding",
         "",
-        f"The report's single run scored 968 and 927 in two test episodes; a random controller "
-        f"scored 0. Over {summary['num_seeds']} seeds here the median score is "
-        f"{summary['median']:.1f} (IQR {iqr}) and {verdict}. The random controller averages "
-        f"{random_scores.mean():.1f} over 100 episodes (the report's one episode scored 0).",
+        _finding(summary, iqr, n_above, random_scores),
         "",
-        f"Set-point change to {CHANGE_VALUE:.0f} at t = {CHANGE_STEP} (the report's test; "
-        f"initial set point {change['best'].field('set_point')[0]:.0f}, initial level "
-        f"{change['best'].field('height')[0]:.0f}): "
-        + "; ".join(
-            f"the {w} seed ({int(result.seeds[shown[w]])}) scored "
-            f"{change[w].episode_return:.0f} and {_settle_text(change[w])}"
-            for w in shown
-        )
-        + ".",
+        _setpoint_finding(result, shown, change),
         "",
         "Figures: `level_random.png`, `level_trained.png`, `setpoint_change.png`, "
         "`learning_curve.png`; animation `trained_episode.gif`; per-seed numbers `per_seed.csv`.",
     ]
-    out.write_text("summary.md", "\n".join(lines) + "\n")
+    return "\n".join(lines) + "\n"
+
+
+def _finding(summary: dict, iqr: str, n_above: int, random_scores: np.ndarray) -> str:
+    if n_above == summary["num_seeds"]:
+        verdict = "every seed reproduces the report's result (a score above 900)"
+    elif n_above == 0:
+        verdict = "no seed reaches the report's score of 900 at this budget"
+    else:
+        verdict = (
+            f"{n_above} of {summary['num_seeds']} seeds reproduce the report's result "
+            "(a score above 900); the others do not"
+        )
+    return (
+        f"The report's single run scored 968 and 927 in two test episodes; a random controller "
+        f"scored 0. Over {summary['num_seeds']} seeds here the median score is "
+        f"{summary['median']:.1f} (IQR {iqr}) and {verdict}. The random controller averages "
+        f"{random_scores.mean():.1f} over 100 episodes (the report's one episode scored 0)."
+    )
+
+
+def _setpoint_finding(result, shown: dict[str, int], change: dict) -> str:
+    return (
+        f"Set-point change to {CHANGE_VALUE:.0f} at t = {CHANGE_STEP} (the report's test; "
+        f"initial set point {change['best'].field('set_point')[0]:.0f}, initial level "
+        f"{change['best'].field('height')[0]:.0f}): "
+        + "; ".join(
+            f"the {_seed_name(result, shown, w)} scored "
+            f"{change[w].episode_return:.0f} and {_settle_text(change[w])}"
+            for w in shown
+        )
+        + "."
+    )
