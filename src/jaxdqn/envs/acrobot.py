@@ -321,7 +321,7 @@ def _observation(*values: jax.Array) -> jax.Array:
 
     For the scalars of one environment (inside ``vmap``) this is ``jnp.array``, which
     lowers to one fusible concatenate; ``jnp.stack`` would add a transpose to every vmapped
-    step (its cost: docs/benchmarks.md, *One-off measurements*).
+    step.
     """
     if all(jnp.ndim(v) == 0 for v in values):
         return jnp.array(values, dtype=jnp.float32)

@@ -251,8 +251,7 @@ class BraxDiscrete(Environment[BraxEnvState, BraxParams]):
       origin. Every Brax pipeline has ``x``; a Brax env that runs none (``pipeline_state`` is
       ``None``) draws no frames and says so with a ``TypeError``, as ``Environment.render`` does.
     - **Default backend: ``"spring"``**, the fastest to step and to compile on a CPU, where DQN
-      is paid in environment steps and compilations (docs/benchmarks.md, *One-off
-      measurements*). Maintenance does not separate the backends: Brax warns that its
+      is paid in environment steps and compilations. Maintenance does not separate the backends: Brax warns that its
       System, pipelines *and environments* are unmaintained whatever the backend (the warning
       comes from ``brax.io.mjcf.load``; the adapter silences that one warning, said here
       once), and ``backend="mjx"`` still runs Brax's env code. Brax's own envs also raise a
