@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import chex
 import jax
 import numpy as np
 
@@ -13,5 +14,7 @@ def assert_same_run(a: jaxdqn.TrainResult, i: int, b: jaxdqn.TrainResult, j: int
         a.episode_returns[i, : a.episode_counts[i]], b.episode_returns[j, : b.episode_counts[j]]
     )
     np.testing.assert_array_equal(a.loss[i], b.loss[j])
-    for x, y in zip(jax.tree.leaves(a.params), jax.tree.leaves(b.params), strict=True):
-        np.testing.assert_array_equal(x[i], y[j])
+    # Same tree structure, shapes, dtypes and every bit of every leaf.
+    chex.assert_trees_all_equal(
+        jax.tree.map(lambda x: x[i], a.params), jax.tree.map(lambda y: y[j], b.params)
+    )

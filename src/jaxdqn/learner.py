@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 from typing import Any, NamedTuple
 
+import chex
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -229,6 +230,10 @@ def act(plan: Plan, state: SeedState, t: jax.Array) -> tuple[jax.Array, jax.Arra
 
 def store(plan: Plan, state: SeedState, t: jax.Array, action, step: Transition) -> SeedState:
     """Store transition ``t`` and count the episodes it ended."""
+    # Checked while tracing (free at run time): a driver hands one seed's E copies.
+    copies = plan.config.num_envs
+    chex.assert_shape([action, step.reward, step.terminated, step.truncated], (copies,))
+    chex.assert_shape([step.next_obs, step.final_obs], (copies, *plan.obs_shape))
     terminated = jnp.asarray(step.terminated, bool)
     truncated = jnp.asarray(step.truncated, bool) & ~terminated
     buffer = replay.add(

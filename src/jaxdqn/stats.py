@@ -21,12 +21,8 @@ def bootstrap_ci(
     values = np.asarray(values, np.float64)
     if values.size < 2:
         return float("nan"), float("nan")
-    rng = np.random.default_rng(seed)
-    picks = rng.integers(0, values.size, size=(resamples, values.size))
-    estimates = np.array([statistic(values[p]) for p in picks])
-    tail = (1.0 - level) / 2.0
-    low, high = np.quantile(estimates, [tail, 1.0 - tail])
-    return float(low), float(high)
+    picks = _resamples(values.size, resamples, seed)
+    return _percentile_interval(np.array([statistic(values[p]) for p in picks]), level)
 
 
 def summarize(per_seed: np.ndarray) -> dict:
@@ -58,8 +54,17 @@ def bootstrap_mean_ci(
     values = np.asarray(values, np.float64)
     if values.size < 2:
         return float("nan"), float("nan")
-    rng = np.random.default_rng(seed)
-    picks = rng.integers(0, values.size, size=(resamples, values.size))
+    return _percentile_interval(
+        values[_resamples(values.size, resamples, seed)].mean(axis=1), level
+    )
+
+
+def _resamples(size: int, resamples: int, seed: int) -> np.ndarray:
+    """Indices ``[resamples, size]`` of the seeds drawn with replacement (a fixed generator)."""
+    return np.random.default_rng(seed).integers(0, size, size=(resamples, size))
+
+
+def _percentile_interval(estimates: np.ndarray, level: float) -> tuple[float, float]:
     tail = (1.0 - level) / 2.0
-    low, high = np.quantile(values[picks].mean(axis=1), [tail, 1.0 - tail])
+    low, high = np.quantile(estimates, [tail, 1.0 - tail])
     return float(low), float(high)

@@ -26,17 +26,7 @@ import numpy as np
 from jaxdqn.agents.dqn import Hyper
 from jaxdqn.agents.networks import QNetwork, q_network
 from jaxdqn.config import DQNConfig
-from jaxdqn.drivers.common import (
-    History,
-    Progress,
-    check_memory,
-    hyper_rows,
-    log_every,
-    log_steps,
-    make_result,
-    pad_index,
-    say_padding,
-)
+from jaxdqn.drivers import common
 from jaxdqn.envs.gymnasium_host import (
     DEFAULT_VECTORIZATION,
     HostEnv,
@@ -182,7 +172,7 @@ def greedy_fn(network: QNetwork, group: int) -> Callable:
 
     def run(params, obs):
         count = obs.shape[0]
-        index = pad_index(count, group)
+        index = common.pad_index(count, group)
         params = jax.tree.map(lambda x: np.asarray(x)[index], params)
         obs = np.asarray(obs)[index]
         out = [
@@ -273,18 +263,21 @@ class _HostRun:
     def __init__(self, config, host_env, seeds, hyper_overrides, devices, log_interval):
         self.config, self.host_env, self.seeds = config, host_env, seeds
         num_seeds, group = len(seeds), config.seed_group_size
-        self.index = pad_index(num_seeds, group)
-        say_padding(num_seeds, len(self.index), f"groups of {group}")
-        self.hyper_values = hyper_rows(config, num_seeds, hyper_overrides)
+        self.index = common.pad_index(num_seeds, group)
+        common.say_padding(num_seeds, len(self.index), f"groups of {group}")
+        self.hyper_values = common.hyper_rows(config, num_seeds, hyper_overrides)
         # The device programs never touch the environment: a plan without it is their key.
         self.plan = dataclasses.replace(make_plan(config, host_env, host_env.params), env=None)
         devices = list(jax.devices() if devices is None else devices)
         if not devices:
             raise ValueError("devices must not be empty")
-        check_memory(self.plan, len(self.index), None, devices[0], 1)
+        common.check_memory(self.plan, len(self.index), None, devices[0], 1)
         self.learners = GroupLearners(self.plan, devices, group, len(self.index) // group)
-        self.history = History(
-            num_seeds, config.num_iterations, log_every(config, log_interval), config.num_envs
+        self.history = common.History(
+            num_seeds,
+            config.num_iterations,
+            common.log_every(config, log_interval),
+            config.num_envs,
         )
         self.eval_returns = np.full(
             (num_seeds, self.plan.num_evals, config.eval_episodes), np.nan, np.float32
@@ -432,7 +425,7 @@ def train_host(
     iterations, num_envs = config.num_iterations, config.num_envs
     chunk = max(1, iterations // 20)
     venv = host_env.vector(len(seeds) * num_envs, vectorization)
-    bar = Progress(config.total_timesteps, len(seeds), progress)
+    bar = common.Progress(config.total_timesteps, len(seeds), progress)
     wall_start = time.perf_counter()
     steps_done = 0
     try:
@@ -447,7 +440,7 @@ def train_host(
             if t + 1 - chunk_start == chunk or t == iterations - 1:
                 num_diverged = run.flush(chunk_start)
                 if tensorboard is not None:
-                    tensorboard.write(run.history, log_steps(run.history, config), t + 1)
+                    tensorboard.write(run.history, common.log_steps(run.history, config), t + 1)
                 chunk_start = t + 1
                 bar.update(steps_done, run.history.recent_return(), num_diverged)
                 if callback is not None:
@@ -464,7 +457,7 @@ def train_host(
     if tensorboard is not None:
         eval_steps = (np.arange(run.plan.num_evals) + 1) * run.plan.eval_every * num_envs
         tensorboard.write_evaluations(eval_steps, run.eval_returns.mean(-1))
-    return make_result(
+    return common.make_result(
         env_id=host_env.env_id,
         plan=run.plan,
         seeds=run.seeds,
