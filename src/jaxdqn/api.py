@@ -210,9 +210,18 @@ def trained_env(result: TrainResult) -> Any:
 
 
 def evaluate(
-    result: TrainResult, env: Any = None, episodes: int = 10, *, seed_offset: int = 0
+    result: TrainResult,
+    env: Any = None,
+    episodes: int = 10,
+    *,
+    seed_offset: int = 0,
+    epsilon: float = 0.0,
 ) -> np.ndarray:
     """Greedy returns ``[seeds, episodes]`` of every seed's final network.
+
+    ``epsilon > 0`` acts ε-greedily instead (SB3's ``model.predict`` without
+    ``deterministic=True`` uses its final ε, 0.05 by default). A scheduled environment, such
+    as ``make("Tank-v0", setpoint_change_step=500)``, is passed as ``env``.
 
     ``env`` defaults to the environment the run trained on (``trained_env``). Episodes are drawn from each seed's
     evaluation stream (``seed_offset`` picks another draw), one episode per copy, run to the
@@ -221,12 +230,17 @@ def evaluate(
     process.check()
     check_count("episodes", episodes)
     check_count("seed_offset", seed_offset, minimum=0)
+    _check_epsilon(epsilon)
     spec = trained_env(result) if env is None else env
     if is_gymnasium_spec(spec):
-        return host.evaluate_host(result, inspect_env(spec), episodes, seed_offset=seed_offset)
+        return host.evaluate_host(
+            result, inspect_env(spec), episodes, seed_offset=seed_offset, epsilon=epsilon
+        )
     env_id, environment, env_params = resolve_env(spec)
     try:
-        return device.evaluate_device(result, environment, env_params, episodes, seed_offset)
+        return device.evaluate_device(
+            result, environment, env_params, episodes, seed_offset, float(epsilon)
+        )
     except ValueError as error:
         raise ValueError(f"{env_id}: {error}") from error
 
@@ -249,8 +263,7 @@ def policy(
     With ``epsilon > 0`` the policy is ε-greedy and takes a key: ``act(obs, key)``; acting
     greedily (``epsilon=0``) it needs none.
     """
-    if isinstance(epsilon, bool) or not isinstance(epsilon, int | float) or not 0 <= epsilon <= 1:
-        raise ValueError(f"epsilon must be a number in [0, 1], got {epsilon!r}")
+    _check_epsilon(epsilon)
     params = seed_params(result, seed)
     network = _network(result, env)
 
@@ -265,6 +278,11 @@ def policy(
         return jax.numpy.where(explore, random_action, greedy)
 
     return jax.jit(act)
+
+
+def _check_epsilon(epsilon: Any) -> None:
+    if isinstance(epsilon, bool) or not isinstance(epsilon, int | float) or not 0 <= epsilon <= 1:
+        raise ValueError(f"epsilon must be a number in [0, 1], got {epsilon!r}")
 
 
 def seed_params(result: TrainResult, seed: int | None = None) -> Any:

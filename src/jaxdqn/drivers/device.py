@@ -65,9 +65,15 @@ def init_seed(plan: Plan, seed: jax.Array, hyper: Hyper, env_params: Any) -> See
 
 
 def greedy_returns(
-    plan: Plan, params: Any, env_params: Any, key: jax.Array, episodes: int
+    plan: Plan,
+    params: Any,
+    env_params: Any,
+    key: jax.Array,
+    episodes: int,
+    epsilon: float = 0.0,
 ) -> jax.Array:
-    """Undiscounted returns ``[episodes]`` of the greedy policy, one episode per copy."""
+    """Undiscounted returns ``[episodes]`` of the greedy policy (ε-greedy with ``epsilon``,
+    as SB3's non-deterministic ``predict``), one episode per copy."""
     apply_fn = plan.network.apply
     env = plan.env
     key_reset, key_steps = jax.random.split(key)
@@ -78,6 +84,11 @@ def greedy_returns(
     def step(carry, step_key):
         obs, env_state, total, running = carry
         action = apply_fn(params, obs).argmax(axis=-1)
+        if epsilon:  # a Python number: ε = 0 compiles exactly the greedy episode
+            key_explore, key_action = jax.random.split(jax.random.fold_in(step_key, 2**20))
+            explore = jax.random.uniform(key_explore, action.shape) < epsilon
+            random_action = jax.random.randint(key_action, action.shape, 0, plan.num_actions)
+            action = jnp.where(explore, random_action, action)
         obs, env_state, reward, terminated, truncated, _ = jax.vmap(
             env.step, in_axes=(0, 0, 0, None)
         )(jax.random.split(step_key, episodes), env_state, action, env_params)
@@ -503,9 +514,14 @@ def _run_chunks(setup, state, t, length, history, bar, env_id, seeds, checkpoint
 
 
 def evaluate_device(
-    result: TrainResult, environment: Any, env_params: Any, episodes: int, seed_offset: int
+    result: TrainResult,
+    environment: Any,
+    env_params: Any,
+    episodes: int,
+    seed_offset: int,
+    epsilon: float = 0.0,
 ) -> np.ndarray:
-    """Greedy returns ``[seeds, episodes]`` of every seed's final network."""
+    """Greedy (or ε-greedy) returns ``[seeds, episodes]`` of every seed's final network."""
     plan = make_plan(result.config, environment, env_params)
     if not plan.eval_steps:
         raise ValueError("evaluation needs an environment with max_steps_in_episode")
@@ -514,7 +530,7 @@ def evaluate_device(
     def run(params, seeds):
         def one(p, s):
             key = jax.random.fold_in(seed_key(plan, s, STREAM_EVAL), 2**30 + seed_offset)
-            return greedy_returns(plan, p, env_params, key, episodes)
+            return greedy_returns(plan, p, env_params, key, episodes, epsilon)
 
         return jax.vmap(one)(params, seeds)
 

@@ -191,17 +191,25 @@ def greedy_returns(
     params: Any,
     reset_seeds: np.ndarray,
     max_steps: int,
+    epsilon: float = 0.0,
 ) -> np.ndarray:
-    """Undiscounted return ``[S, K]`` of one greedy episode per sub-env of ``venv``
-    (``S × K`` sub-envs, sub-env ``s * K + k`` reset with ``reset_seeds[s, k]``)."""
+    """Undiscounted return ``[S, K]`` of one greedy (``epsilon``: ε-greedy) episode per
+    sub-env of ``venv`` (``S × K`` sub-envs, sub-env ``s * K + k`` reset with
+    ``reset_seeds[s, k]``; exploration draws from a generator seeded by them)."""
     num_seeds, episodes = reset_seeds.shape
+    explore_rng = np.random.default_rng([int(x) for x in reset_seeds.reshape(-1)])
     obs, _ = venv.reset(seed=[int(x) for x in reset_seeds.reshape(-1)])
     total = np.zeros(num_seeds * episodes, np.float64)
     running = np.ones(num_seeds * episodes, bool)
     for _ in range(max_steps):
         shaped = np.asarray(obs, host_env.obs_dtype).reshape((num_seeds, episodes, -1))
-        actions = greedy(params, shaped).reshape(-1) + host_env.action_start
-        obs, reward, terminated, truncated, _ = venv.step(actions)
+        actions = greedy(params, shaped).reshape(-1)
+        if epsilon:
+            explore = explore_rng.random(actions.shape) < epsilon
+            actions = np.where(
+                explore, explore_rng.integers(0, host_env.num_actions, actions.shape), actions
+            )
+        obs, reward, terminated, truncated, _ = venv.step(actions + host_env.action_start)
         total += np.where(running, reward, 0.0)
         running &= ~(np.asarray(terminated) | np.asarray(truncated))
         if not running.any():
@@ -220,6 +228,7 @@ def evaluate_host(
     *,
     seed_offset: int = 0,
     vectorization: Vectorization = DEFAULT_VECTORIZATION,
+    epsilon: float = 0.0,
 ) -> np.ndarray:
     """Greedy returns ``[seeds, episodes]`` of every seed's final network, on host envs.
 
@@ -239,7 +248,7 @@ def evaluate_host(
     venv = host_env.vector(len(seeds) * episodes, vectorization)
     try:
         return greedy_returns(
-            host_env, venv, greedy, result.params, reset_seeds, host_env.time_limit
+            host_env, venv, greedy, result.params, reset_seeds, host_env.time_limit, epsilon
         )
     finally:
         venv.close()
