@@ -49,6 +49,42 @@ def _initializers(init: str, fan_in: int) -> dict[str, Callable]:
     raise ValueError(f"init={init!r} is not an initialisation; valid: {', '.join(INITS)}")
 
 
+def _patches(x: jax.Array) -> jax.Array:
+    """``[N, H, W, C] -> [N, ⌈H/2⌉, ⌈W/2⌉, 9·C]``: the 3×3 stride-2 ``SAME`` patches (padded as
+    ``lax`` pads ``SAME``), features ordered ``(kh, kw, C)`` like a flattened ``HWIO`` kernel."""
+    n, h, w, c = x.shape
+    ho, wo = -(-h // 2), -(-w // 2)
+    pad_h, pad_w = max(2 * ho + 1 - h, 0), max(2 * wo + 1 - w, 0)
+    x = jnp.pad(
+        x, ((0, 0), (pad_h // 2, pad_h - pad_h // 2), (pad_w // 2, pad_w - pad_w // 2), (0, 0))
+    )
+    cols = []
+    for i in range(3):
+        for j in range(3):
+            end = (n, i + 2 * ho - 1, j + 2 * wo - 1, c)
+            cols.append(jax.lax.slice(x, (0, i, j, 0), end, (1, 2, 2, 1)))
+    return jnp.concatenate(cols, axis=-1)
+
+
+class Conv3x3Stride2(nn.Module):
+    """``nn.Conv(features, (3, 3), strides=(2, 2), padding="SAME")`` on ``[N, H, W, C]``, with
+    its parameters (``kernel [3, 3, C, features]``, ``bias [features]``, drawn in its order)."""
+
+    features: int
+    kernel_init: Callable
+    bias_init: Callable
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        shape = (3, 3, x.shape[-1], self.features)
+        kernel = self.param("kernel", self.kernel_init, shape, jnp.float32)
+        bias = self.param("bias", self.bias_init, (self.features,), jnp.float32)
+        # im2col: under vmap, grouped convs are slow on XLA:CPU (benchmarks/image_throughput.py).
+        patches = _patches(x)
+        y = patches.reshape(-1, patches.shape[-1]) @ kernel.reshape(-1, self.features) + bias
+        return y.reshape((*patches.shape[:-1], self.features))
+
+
 class QNetwork(nn.Module):
     """``obs [..., *obs_shape] -> Q [..., num_actions]``.
 
@@ -73,15 +109,9 @@ class QNetwork(nn.Module):
                 x = x / 255.0
             batch_shape = x.shape[:-3]
             x = x.reshape((-1, *x.shape[-3:]))
-            for channels in self.cnn_channels:
-                conv = nn.Conv(
-                    channels,
-                    (3, 3),
-                    strides=(2, 2),
-                    padding="SAME",
-                    **_initializers(self.net_init, 9 * x.shape[-1]),
-                )
-                x = nn.relu(conv(x))
+            for i, channels in enumerate(self.cnn_channels):
+                inits = _initializers(self.net_init, 9 * x.shape[-1])
+                x = nn.relu(Conv3x3Stride2(channels, **inits, name=f"Conv_{i}")(x))
             x = x.reshape((*batch_shape, -1))
         for width in self.net_arch:
             x = nn.relu(nn.Dense(width, **_initializers(self.net_init, x.shape[-1]))(x))
