@@ -1,0 +1,584 @@
+"""Image Q-network: update rate of convolutional torsos vmapped over seeds, PyTorch beside,
+and whole training runs of ReachImage-v0 beside Reach-v0.
+
+The network is the ``reach_er_tn`` experiment's image network (its ``full`` scale): 32×32×2
+uint8 observations scaled to [0, 1], convolutions (16, 32) 3×3 stride 2 ``SAME`` with ReLU,
+dense (64, 64), 10 actions, ``net_init="torch"``.
+
+1. Update rate. One update of one seed: the DQN loss of a batch of 32 (online forward and
+   backward, target forward on the next observations), global-norm clipping and Adam —
+   ``jaxdqn.agents.dqn``'s ``dqn_loss`` and ``make_optimizer`` with the experiment's config.
+   Harness: ``jax.jit`` of a ``lax.scan`` over updates, the body ``jax.vmap``-ed over seeds,
+   on one CPU device. Each seed has a pool of random batches; update ``u`` takes batch
+   ``u % pool``. (With a single batch, XLA hoists the target forward and the first layer's
+   patches out of the loop, which made an update look ~1.6× cheaper than it is.) Compilation
+   is excluded (a warm-up call); the contenders' timed calls alternate in rounds, so that load
+   from other processes falls on them alike; the best round is reported, per wall second and
+   per CPU-second (XLA:CPU may run independent ops of one computation on a second thread).
+   Torsos, all with ``nn.Conv``'s parameters (``Conv_i/kernel [3, 3, C, F]``, ``bias [F]``;
+   checked: the same parameters for the same key, and the same Q-values to float32 rounding):
+
+   - ``nn.Conv (before)``: flax's convolution (``lax.conv_general_dilated``). Under ``vmap``
+     with per-seed kernels it becomes a grouped convolution (one group per seed).
+   - ``im2col: lax patches``: ``lax.conv_general_dilated_patches`` (features ordered
+     ``(C, kh, kw)``, so the kernel is transposed) times the flattened kernel.
+   - ``space-to-depth``: the padded image as 2×2 blocks (4·C channels), then a 2×2 stride-1
+     convolution as 4 slices times a zero-padded 4×4 kernel (16·C features instead of 9·C).
+   - ``im2col: slices (jaxdqn)``: ``QNetwork`` itself: 9 strided slices times the flattened
+     kernel (``agents.networks.Conv3x3Stride2``).
+   - ``PyTorch``: the same network in PyTorch (``torch.set_num_threads(1)``, NCHW, one seed):
+     the same update (Huber loss, target forward under ``no_grad``, ``clip_grad_norm_``,
+     ``torch.optim.Adam``), its weights copied from jaxdqn's and its Q-values checked equal.
+
+2. Training: ``jaxdqn.train(config, env, seeds)`` of ``ReachImage-v0`` (32×32) and
+   ``Reach-v0`` with the same config (the experiment's, ``total_timesteps`` shortened;
+   Reach-v0 runs ``--reach-factor`` times the steps, so that its timed part lasts seconds;
+   its replay buffer is then larger, which costs memory, not time),
+   environment steps summed over seeds, timed from the end of the first chunk (the compile
+   and the ``learning_starts`` warm-up) to the end of the last.
+
+    python benchmarks/image_throughput.py                # the default run, a few minutes
+    python benchmarks/image_throughput.py --quick        # a smoke run, about a minute
+    python benchmarks/image_throughput.py --json i.json  # also write the numbers
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import statistics
+import sys
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+from typing import Any
+
+import flax.linen as nn
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+import _common
+import jaxdqn
+from jaxdqn.agents.buffer import Batch
+from jaxdqn.agents.dqn import dqn_loss, make_optimizer
+from jaxdqn.agents.networks import QNetwork, _initializers, q_network
+from jaxdqn.experiments.reach_er_tn import SCALES
+
+CONFIG, IMAGE_SIZE = SCALES["full"]
+NUM_ACTIONS = 10
+OBS_SHAPE = (IMAGE_SIZE, IMAGE_SIZE, 2)
+POOL = 4  # random batches per seed
+UPDATES_PER_CALL = 8  # updates of every seed in one timed call
+
+
+# -- the candidate torsos: nn.Conv's parameters, other ways to apply them --------------------
+
+
+def _same_pads(size: int) -> tuple[int, int, int]:
+    """Output size and (low, high) padding of a 3×3 stride-2 ``SAME`` convolution."""
+    out = -(-size // 2)
+    total = max(2 * out + 1 - size, 0)
+    return out, total // 2, total - total // 2
+
+
+def conv_lax_patches(x: jax.Array, kernel: jax.Array) -> jax.Array:
+    patches = jax.lax.conv_general_dilated_patches(
+        x, (3, 3), (2, 2), "SAME", dimension_numbers=("NHWC", "HWIO", "NHWC")
+    )
+    # The patches' features are channel-major (C, kh, kw).
+    flat = kernel.transpose(2, 0, 1, 3).reshape(-1, kernel.shape[-1])
+    return (patches.reshape(-1, patches.shape[-1]) @ flat).reshape((*patches.shape[:-1], -1))
+
+
+def conv_space_to_depth(x: jax.Array, kernel: jax.Array) -> jax.Array:
+    n, h, w, c = x.shape
+    (ho, top, _), (wo, left, _) = _same_pads(h), _same_pads(w)
+    # Pad to 2·(out+1) a side, then 2×2 blocks: [N, ho+1, wo+1, (di, dj, C)].
+    x = jnp.pad(x, ((0, 0), (top, 2 * ho + 2 - h - top), (left, 2 * wo + 2 - w - left), (0, 0)))
+    x = x.reshape(n, ho + 1, 2, wo + 1, 2, c).transpose(0, 1, 3, 2, 4, 5)
+    x = x.reshape(n, ho + 1, wo + 1, 4 * c)
+    cols = [x[:, i : i + ho, j : j + wo, :] for i in range(2) for j in range(2)]
+    patches = jnp.concatenate(cols, axis=-1)  # features (bi, bj, di, dj, C)
+    # Kernel row 2·bi + di, column 2·bj + dj; row and column 3 are zero.
+    k4 = jnp.pad(kernel, ((0, 1), (0, 1), (0, 0), (0, 0))).reshape(2, 2, 2, 2, c, -1)
+    k4 = k4.transpose(0, 2, 1, 3, 4, 5).reshape(16 * c, -1)
+    return (patches.reshape(-1, 16 * c) @ k4).reshape(n, ho, wo, -1)
+
+
+class CandidateConv(nn.Module):
+    """``nn.Conv``'s parameters, in its order, applied by ``conv_fn(x, kernel)``."""
+
+    features: int
+    kernel_init: Callable
+    bias_init: Callable
+    conv_fn: Callable
+
+    @nn.compact
+    def __call__(self, x: jax.Array) -> jax.Array:
+        shape = (3, 3, x.shape[-1], self.features)
+        kernel = self.param("kernel", self.kernel_init, shape, jnp.float32)
+        bias = self.param("bias", self.bias_init, (self.features,), jnp.float32)
+        return self.conv_fn(x, kernel) + bias
+
+
+class CandidateQNetwork(QNetwork):
+    """``QNetwork`` (no dueling) with another torso: ``"nn.Conv"`` or a ``CandidateConv``."""
+
+    torso: str = "nn.Conv"
+
+    @nn.compact
+    def __call__(self, obs: jax.Array) -> jax.Array:
+        x = obs.astype(jnp.float32)
+        if obs.dtype == jnp.uint8:
+            x = x / 255.0
+        batch_shape = x.shape[:-3]
+        x = x.reshape((-1, *x.shape[-3:]))
+        for i, channels in enumerate(self.cnn_channels):
+            inits = _initializers(self.net_init, 9 * x.shape[-1])
+            name = f"Conv_{i}"
+            if self.torso == "nn.Conv":
+                conv = nn.Conv(channels, (3, 3), (2, 2), "SAME", **inits, name=name)
+            else:
+                conv = CandidateConv(
+                    channels, **inits, conv_fn=CANDIDATE_CONVS[self.torso], name=name
+                )
+            x = nn.relu(conv(x))
+        x = x.reshape((*batch_shape, -1))
+        for width in self.net_arch:
+            x = nn.relu(nn.Dense(width, **_initializers(self.net_init, x.shape[-1]))(x))
+        return nn.Dense(self.num_actions, **_initializers(self.net_init, x.shape[-1]))(x)
+
+
+CANDIDATE_CONVS = {"lax patches": conv_lax_patches, "space-to-depth": conv_space_to_depth}
+OLD, NEW = "nn.Conv (before)", "im2col: slices (jaxdqn)"
+TORSOS = (OLD, "im2col: lax patches", "space-to-depth", NEW)
+
+
+def network(torso: str) -> nn.Module:
+    new = q_network(CONFIG, NUM_ACTIONS, image=True)
+    if torso == NEW:
+        return new
+    fields = {f: getattr(new, f) for f in ("num_actions", "net_arch", "cnn_channels", "net_init")}
+    name = "nn.Conv" if torso == OLD else torso.removeprefix("im2col: ")
+    return CandidateQNetwork(**fields, image=True, torso=name)
+
+
+def random_batches(key: jax.Array, shape: Sequence[int]) -> Batch:
+    keys = jax.random.split(key, 4)
+    images = lambda k: jax.random.randint(k, (*shape, *OBS_SHAPE), 0, 256).astype(jnp.uint8)  # noqa: E731
+    return Batch(
+        obs=images(keys[0]),
+        action=jax.random.randint(keys[1], shape, 0, NUM_ACTIONS),
+        returns=jax.random.uniform(keys[2], shape, minval=-1.0, maxval=0.0),
+        discount=jnp.full(shape, CONFIG.gamma),
+        next_obs=images(keys[3]),
+    )
+
+
+def check_torsos() -> float:
+    """Every torso: jaxdqn's parameters for the same key, and its Q-values; the largest |ΔQ|."""
+    obs = random_batches(jax.random.key(1), (CONFIG.batch_size,)).obs
+    zeros = jnp.zeros((1, *OBS_SHAPE), jnp.uint8)
+    reference_params = network(NEW).init(jax.random.key(0), zeros)
+    reference_q = network(NEW).apply(reference_params, obs)
+    worst = 0.0
+    for torso in TORSOS:
+        params = network(torso).init(jax.random.key(0), zeros)
+        assert jax.tree.structure(params) == jax.tree.structure(reference_params), torso
+        for a, b in zip(jax.tree.leaves(params), jax.tree.leaves(reference_params), strict=True):
+            assert a.dtype == b.dtype and np.array_equal(a, b), torso
+        q = network(torso).apply(params, obs)
+        worst = max(worst, float(jnp.abs(q - reference_q).max()))
+    assert worst < 1e-4, worst
+    return worst
+
+
+# -- contenders: a timed call -> seed-updates done ---------------------------------------------
+
+
+@dataclass
+class Contender:
+    name: str
+    seeds: int
+    call: Callable[[], int]  # runs one timed call, returns the seed-updates it did
+    compile_s: float = float("nan")
+    rounds: list[tuple[float, float]] = field(default_factory=list)  # (wall s, CPU s) per update
+
+
+def jax_contender(torso: str, seeds: int, device: jax.Device) -> Contender:
+    net = network(torso)
+    optimizer = make_optimizer(CONFIG)
+
+    def init_seed(seed):
+        key_net, key_data = jax.random.split(jax.random.key(seed))
+        params = net.init(key_net, jnp.zeros((1, *OBS_SHAPE), jnp.uint8))
+        return {
+            "params": params,
+            "target_params": jax.tree.map(lambda x: x * 1.0, params),
+            "opt_state": optimizer.init(params),
+            "batches": random_batches(key_data, (POOL, CONFIG.batch_size)),
+        }
+
+    def update(state, u):
+        batch = jax.tree.map(lambda x: x[u % POOL], state["batches"])
+        grads, _ = jax.grad(dqn_loss, has_aux=True)(
+            state["params"], state["target_params"], batch, net.apply, CONFIG
+        )
+        updates, opt_state = optimizer.update(grads, state["opt_state"], state["params"])
+        params = optax.apply_updates(state["params"], updates)
+        return {**state, "params": params, "opt_state": opt_state}
+
+    def run(state, u0):
+        def body(carry, u):
+            return jax.vmap(lambda s: update(s, u))(carry), None
+
+        return jax.lax.scan(body, state, u0 + jnp.arange(UPDATES_PER_CALL))[0]
+
+    run_jit = jax.jit(run, donate_argnums=0)
+    seed_ids = jax.device_put(np.arange(seeds, dtype=np.int32), device)
+    box = {"state": jax.jit(jax.vmap(init_seed))(seed_ids), "u": 0}
+
+    def call() -> int:
+        u0 = jax.device_put(np.int32(box["u"]), device)
+        box["state"] = jax.block_until_ready(run_jit(box["state"], u0))
+        box["u"] += UPDATES_PER_CALL
+        return seeds * UPDATES_PER_CALL
+
+    start = time.perf_counter()
+    call()
+    contender = Contender(f"{torso}", seeds, call)
+    contender.compile_s = time.perf_counter() - start
+    return contender
+
+
+def torch_contender() -> tuple[Contender, float]:
+    """The same network and update in PyTorch, one thread; and its largest |ΔQ| vs jaxdqn."""
+    import torch
+    from torch import nn as tnn
+    from torch.nn import functional as F
+
+    torch.set_num_threads(1)
+
+    class TorchQ(tnn.Module):
+        def __init__(self):
+            super().__init__()
+            channels = (OBS_SHAPE[-1], *CONFIG.cnn_channels)
+            self.convs = tnn.ModuleList(
+                tnn.Conv2d(a, b, 3, stride=2) for a, b in itertools.pairwise(channels)
+            )
+            side = OBS_SHAPE[0]
+            for _ in CONFIG.cnn_channels:
+                side = -(-side // 2)
+            widths = (side * side * channels[-1], *CONFIG.net_arch, NUM_ACTIONS)
+            self.dense = tnn.ModuleList(tnn.Linear(a, b) for a, b in itertools.pairwise(widths))
+
+        def forward(self, obs):  # obs: uint8 [N, H, W, C]
+            x = obs.permute(0, 3, 1, 2).float() / 255.0
+            for conv in self.convs:
+                (_, top, bottom), (_, left, right) = (_same_pads(s) for s in x.shape[2:])
+                x = F.relu(conv(F.pad(x, (left, right, top, bottom))))  # lax's SAME padding
+            x = x.permute(0, 2, 3, 1).flatten(1)  # flattened (h, w, c), as in jaxdqn
+            for layer in self.dense[:-1]:
+                x = F.relu(layer(x))
+            return self.dense[-1](x)
+
+    jax_params = network(NEW).init(jax.random.key(0), jnp.zeros((1, *OBS_SHAPE), jnp.uint8))
+    p = jax.tree.map(np.array, jax_params["params"])  # writable copies
+    online = TorchQ()
+    with torch.no_grad():
+        for i, conv in enumerate(online.convs):
+            kernel = p[f"Conv_{i}"]["kernel"].transpose(3, 2, 0, 1).copy()  # HWIO -> OIHW
+            conv.weight.copy_(torch.from_numpy(kernel))
+            conv.bias.copy_(torch.from_numpy(p[f"Conv_{i}"]["bias"]))
+        for i, layer in enumerate(online.dense):
+            layer.weight.copy_(torch.from_numpy(p[f"Dense_{i}"]["kernel"].T.copy()))
+            layer.bias.copy_(torch.from_numpy(p[f"Dense_{i}"]["bias"]))
+    target = TorchQ()
+    target.load_state_dict(online.state_dict())
+    pool = random_batches(jax.random.key(2), (POOL, CONFIG.batch_size))
+    fields = (pool.obs, pool.action, pool.returns, pool.discount, pool.next_obs)
+    batches = [tuple(torch.from_numpy(np.array(x[i])) for x in fields) for i in range(POOL)]
+    with torch.no_grad():
+        obs = batches[0][0]
+        q_torch = online(obs).numpy()
+    q_jax = np.asarray(network(NEW).apply(jax_params, jnp.asarray(obs.numpy())))
+    delta = float(np.abs(q_torch - q_jax).max())
+    assert delta < 1e-4, delta
+    optimizer = torch.optim.Adam(online.parameters(), lr=CONFIG.learning_rate, eps=CONFIG.adam_eps)
+    count = {"u": 0}
+
+    def update(batch):
+        obs, action, returns, discount, next_obs = batch
+        with torch.no_grad():
+            target_q = returns + discount * target(next_obs).max(dim=1).values
+        q = online(obs).gather(1, action.long()[:, None])[:, 0]
+        loss = F.huber_loss(q, target_q, delta=1.0)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        tnn.utils.clip_grad_norm_(online.parameters(), CONFIG.max_grad_norm)
+        optimizer.step()
+
+    def call() -> int:
+        for _ in range(UPDATES_PER_CALL):
+            update(batches[count["u"] % POOL])
+            count["u"] += 1
+        return UPDATES_PER_CALL
+
+    start = time.perf_counter()
+    call()
+    contender = Contender("PyTorch, 1 thread", 1, call)
+    contender.compile_s = time.perf_counter() - start
+    return contender, delta
+
+
+def time_rounds(contenders: list[Contender], rounds: int, round_s: float) -> None:
+    """Each round, each contender in turn runs calls for at least ``round_s`` seconds."""
+    for r in range(rounds):
+        for c in contenders:
+            done, start, cpu_start = 0, time.perf_counter(), _common.cpu_seconds()
+            while True:
+                done += c.call()
+                elapsed = time.perf_counter() - start
+                if elapsed >= round_s:
+                    break
+            c.rounds.append((elapsed / done, (_common.cpu_seconds() - cpu_start) / done))
+        print(f"  round {r + 1}/{rounds} done; {_common.load_now()}", flush=True)
+
+
+@dataclass
+class UpdateRow:
+    torso: str
+    seeds: int
+    updates_per_s: float  # seed-updates per wall second, best round
+    median_updates_per_s: float
+    updates_per_cpu_s: float  # seed-updates per CPU-second, best round
+    cpu_percent: float  # CPU time / wall time in the best round
+    compile_s: float  # compile and first call
+
+
+def update_row(c: Contender) -> UpdateRow:
+    wall, cpu = min(c.rounds)
+    return UpdateRow(
+        torso=c.name,
+        seeds=c.seeds,
+        updates_per_s=1 / wall,
+        median_updates_per_s=1 / statistics.median(w for w, _ in c.rounds),
+        updates_per_cpu_s=1 / min(cpu for _, cpu in c.rounds),
+        cpu_percent=100 * cpu / wall,
+        compile_s=c.compile_s,
+    )
+
+
+# -- training -----------------------------------------------------------------------------------
+
+
+@dataclass
+class TrainRow:
+    env: str
+    seeds: int
+    steps_per_seed: int
+    devices: int
+    timed_steps: int  # env steps (all seeds) between the first and the last chunk's end
+    timed_s: float
+    steps_per_s: float
+    steps_per_cpu_s: float
+    first_chunk_s: float  # compilation + the warm-up chunk
+    total_s: float
+
+
+def run_training(env_id: str, seeds: int, steps: int) -> TrainRow:
+    config = CONFIG.replace(total_timesteps=steps)
+    env = jaxdqn.make(env_id, image_size=IMAGE_SIZE) if env_id == "ReachImage-v0" else env_id
+    chunk = max(config.learning_starts, steps // 20)
+    marks: list[tuple[int, float, float]] = []
+    start = time.perf_counter()
+    jaxdqn.train(
+        config,
+        env,
+        seeds=seeds,
+        progress=False,
+        chunk_steps=chunk,
+        callback=lambda step: marks.append((step, time.perf_counter(), _common.cpu_seconds())),
+    )
+    total = time.perf_counter() - start
+    (step0, time0, cpu0), (step1, time1, cpu1) = marks[0], marks[-1]
+    timed = (step1 - step0) * seeds
+    groups = -(-seeds // config.seed_group_size)
+    return TrainRow(
+        env=env_id,
+        seeds=seeds,
+        steps_per_seed=steps,
+        devices=min(len(jax.devices()), groups),
+        timed_steps=timed,
+        timed_s=time1 - time0,
+        steps_per_s=timed / (time1 - time0),
+        steps_per_cpu_s=timed / (cpu1 - cpu0),
+        first_chunk_s=time0 - start,
+        total_s=total,
+    )
+
+
+# -- printing -----------------------------------------------------------------------------------
+
+
+def cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return "unknown"
+
+
+def print_update_table(rows: list[UpdateRow]) -> None:
+    print(
+        "| torso | seeds | seed-updates/s | median | per CPU-s | CPU% | compile+1st call s |\n"
+        "|---|---:|---:|---:|---:|---:|---:|"
+    )
+    for r in rows:
+        print(
+            f"| {r.torso} | {r.seeds} | {r.updates_per_s:,.1f} | {r.median_updates_per_s:,.1f} | "
+            f"{r.updates_per_cpu_s:,.1f} | {r.cpu_percent:.0f} | {r.compile_s:.1f} |"
+        )
+
+
+def print_train_table(rows: list[TrainRow]) -> None:
+    print(
+        "| env | seeds | steps/seed | devices | env-steps/s | per CPU-s | timed s | "
+        "first chunk s | total s |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|"
+    )
+    for r in rows:
+        print(
+            f"| {r.env} | {r.seeds} | {r.steps_per_seed:,} | {r.devices} | {r.steps_per_s:,.0f} | "
+            f"{r.steps_per_cpu_s:,.0f} | {r.timed_s:.1f} | {r.first_chunk_s:.1f} | "
+            f"{r.total_s:.1f} |"
+        )
+
+
+def ratio_line(label: str, value: float, target: str | None, met: bool) -> dict[str, Any]:
+    verdict = f" (target {target}: {'met' if met else 'MISSED'})" if target else ""
+    print(f"- {label}: **{value:.2f}×**{verdict}")
+    return {"label": label, "value": value, "target": target, "met": met if target else None}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--seeds", type=int, nargs="+", default=[1, 8], help="update section")
+    parser.add_argument("--rounds", type=int, default=5, help="timed rounds per contender")
+    parser.add_argument("--round-s", type=float, default=1.0, help="seconds per contender-round")
+    parser.add_argument("--train-seeds", type=int, nargs="*", default=[8, 64])
+    parser.add_argument(
+        "--train-steps",
+        type=int,
+        nargs="+",
+        default=[5_000, 2_000],
+        help="steps per seed of each --train-seeds entry (both envs; >= 2 chunks of 1,000)",
+    )
+    parser.add_argument(
+        "--reach-factor",
+        type=int,
+        default=5,
+        help="Reach-v0 runs this many times the steps (its rate is ~70x higher: seconds timed)",
+    )
+    parser.add_argument("--no-torch", action="store_true", help="skip PyTorch")
+    parser.add_argument("--quick", action="store_true", help="smoke run: 1 round, short runs")
+    parser.add_argument("--json", help="write the numbers to this file")
+    args = parser.parse_args(argv)
+    if args.quick:
+        args.rounds, args.round_s = 1, 0.5
+        args.train_seeds, args.train_steps = [8], [2_000]
+    if len(args.train_steps) == 1:
+        args.train_steps *= len(args.train_seeds)
+    if len(args.train_steps) != len(args.train_seeds):
+        parser.error("--train-steps: one value, or one per --train-seeds entry")
+
+    info = _common.machine_info(extra_packages=("torch",))
+    _common.print_header("Image Q-network: update rate of the torsos, and training", info)
+    print(f"CPU model: {cpu_model()}")
+    device = jax.devices()[0]
+    print(
+        f"network: {OBS_SHAPE} uint8 -> conv {CONFIG.cnn_channels} 3x3/2 SAME -> dense "
+        f"{CONFIG.net_arch} -> {NUM_ACTIONS} actions (reach_er_tn full scale); batch "
+        f"{CONFIG.batch_size}, {CONFIG.optimizer} lr {CONFIG.learning_rate}, clip "
+        f"{CONFIG.max_grad_norm}, {CONFIG.loss} loss; JAX on one device ({device}), "
+        f"{UPDATES_PER_CALL} updates per call, a pool of {POOL} batches per seed; "
+        f"{args.rounds} rounds of >= {args.round_s} s per contender, alternating"
+    )
+    print(flush=True)
+
+    delta = check_torsos()
+    print(f"check: every JAX torso has jaxdqn's parameters; max |ΔQ| = {delta:.1e}")
+    contenders = []
+    for seeds in args.seeds:
+        for torso in TORSOS:
+            contenders.append(jax_contender(torso, seeds, device))
+            print(f"  compiled {torso}, {seeds} seed(s)", flush=True)
+    torch_delta = float("nan")
+    if not args.no_torch:
+        torch_c, torch_delta = torch_contender()
+        contenders.append(torch_c)
+        print(f"check: PyTorch's network with jaxdqn's weights: max |ΔQ| = {torch_delta:.1e}")
+    time_rounds(contenders, args.rounds, args.round_s)
+    update_rows = [update_row(c) for c in contenders]
+
+    train_rows = []
+    for seeds, steps in zip(args.train_seeds, args.train_steps, strict=True):
+        for env_id, env_steps in (
+            ("ReachImage-v0", steps),
+            ("Reach-v0", steps * args.reach_factor),
+        ):
+            print(f"training {env_id}, {seeds} seeds × {env_steps:,} steps ...", flush=True)
+            train_rows.append(run_training(env_id, seeds, env_steps))
+
+    print("\n## Update rate (seed-updates/s: updates × seeds per second)\n")
+    print_update_table(update_rows)
+    if train_rows:
+        print("\n## Training (jaxdqn.train, env-steps/s summed over seeds)\n")
+        print_train_table(train_rows)
+
+    print("\n## Ratios\n")
+    rate = {(r.torso, r.seeds): r for r in update_rows}
+    ratios = []
+    top = max(args.seeds)
+    if (OLD, top) in rate and (NEW, top) in rate:
+        value = rate[NEW, top].updates_per_s / rate[OLD, top].updates_per_s
+        ratios.append(ratio_line(f"new/old update rate, {top} seeds", value, ">= 4", value >= 4))
+    if not args.no_torch:
+        torch_rate = rate["PyTorch, 1 thread", 1]
+        for seeds in args.seeds:
+            new = rate[NEW, seeds]
+            value = new.updates_per_s / torch_rate.updates_per_s
+            label = f"new ({seeds} seed(s)) / PyTorch update rate"
+            ratios.append(ratio_line(label, value, ">= 1", value >= 1))
+            value = new.updates_per_cpu_s / torch_rate.updates_per_cpu_s
+            ratios.append(ratio_line(label + ", per CPU-second", value, ">= 1", value >= 1))
+    by_env = {(r.env, r.seeds): r for r in train_rows}
+    for seeds in args.train_seeds:
+        value = by_env["Reach-v0", seeds].steps_per_s / by_env["ReachImage-v0", seeds].steps_per_s
+        target = "<= 80" if seeds == 8 else None
+        label = f"Reach-v0 / ReachImage-v0 env-steps/s, {seeds} seeds"
+        ratios.append(ratio_line(label, value, target, value <= 80))
+    print(f"\npeak RSS {_common.peak_rss_mib():.0f} MiB; {_common.load_now()}")
+
+    _common.write_json(
+        args.json,
+        {
+            "benchmark": "image_throughput",
+            "command": _common.command_line(),
+            "machine": {**info, "cpu_model": cpu_model()},
+            "torso_check_max_abs_dq": delta,
+            "torch_check_max_abs_dq": torch_delta,
+            "updates": [asdict(r) for r in update_rows],
+            "training": [asdict(r) for r in train_rows],
+            "ratios": ratios,
+        },
+    )
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
