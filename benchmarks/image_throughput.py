@@ -10,8 +10,8 @@ dense (64, 64), 10 actions, ``net_init="torch"``.
    ``jaxdqn.agents.dqn``'s ``dqn_loss`` and ``make_optimizer`` with the experiment's config.
    Harness: ``jax.jit`` of a ``lax.scan`` over updates, the body ``jax.vmap``-ed over seeds,
    on one CPU device. Each seed has a pool of random batches; update ``u`` takes batch
-   ``u % pool``. (With a single batch, XLA hoists the target forward and the first layer's
-   patches out of the loop, which made an update look ~1.6× cheaper than it is.) Compilation
+   ``u % pool``. (With one fixed batch the target forward is loop-invariant, as XLA may
+   see: measured, an update then looked ~1.6× cheaper than with a pool.) Compilation
    is excluded (a warm-up call); the contenders' timed calls alternate in rounds, so that load
    from other processes falls on them alike; the best round is reported, per wall second and
    per CPU-second (XLA:CPU may run independent ops of one computation on a second thread).
@@ -31,14 +31,14 @@ dense (64, 64), 10 actions, ``net_init="torch"``.
      ``torch.optim.Adam``), its weights copied from jaxdqn's and its Q-values checked equal.
 
 2. Training: ``jaxdqn.train(config, env, seeds)`` of ``ReachImage-v0`` (32×32) and
-   ``Reach-v0`` with the same config (the experiment's, ``total_timesteps`` shortened;
-   Reach-v0 runs ``--reach-factor`` times the steps, so that its timed part lasts seconds;
-   its replay buffer is then larger, which costs memory, not time),
-   environment steps summed over seeds, timed from the end of the first chunk (the compile
-   and the ``learning_starts`` warm-up) to the end of the last.
+   ``Reach-v0`` with the same config: the experiment's, ``total_timesteps`` shortened, and
+   for Reach-v0 ``--reach-factor`` times longer, so that its timed part lasts seconds (its
+   replay buffer is then larger, which costs memory, not time). Rates are environment steps
+   summed over seeds, timed from the end of the first chunk (the compile and the
+   ``learning_starts`` warm-up) to the end of the last.
 
     python benchmarks/image_throughput.py                # the default run, a few minutes
-    python benchmarks/image_throughput.py --quick        # a smoke run, about a minute
+    python benchmarks/image_throughput.py --quick        # a smoke run, a minute or two
     python benchmarks/image_throughput.py --json i.json  # also write the numbers
 """
 
@@ -71,7 +71,7 @@ CONFIG, IMAGE_SIZE = SCALES["full"]
 NUM_ACTIONS = 10
 OBS_SHAPE = (IMAGE_SIZE, IMAGE_SIZE, 2)
 POOL = 4  # random batches per seed
-UPDATES_PER_CALL = 8  # updates of every seed in one timed call
+UPDATES_PER_CALL = 8  # updates of every seed in one timed call (the old torso: 2, it is slow)
 
 
 # -- the candidate torsos: nn.Conv's parameters, other ways to apply them --------------------
@@ -210,6 +210,7 @@ class Contender:
 
 def jax_contender(torso: str, seeds: int, device: jax.Device) -> Contender:
     net = network(torso)
+    per_call = 2 if torso == OLD else UPDATES_PER_CALL
     optimizer = make_optimizer(CONFIG)
 
     def init_seed(seed):
@@ -235,7 +236,7 @@ def jax_contender(torso: str, seeds: int, device: jax.Device) -> Contender:
         def body(carry, u):
             return jax.vmap(lambda s: update(s, u))(carry), None
 
-        return jax.lax.scan(body, state, u0 + jnp.arange(UPDATES_PER_CALL))[0]
+        return jax.lax.scan(body, state, u0 + jnp.arange(per_call))[0]
 
     run_jit = jax.jit(run, donate_argnums=0)
     seed_ids = jax.device_put(np.arange(seeds, dtype=np.int32), device)
@@ -244,12 +245,12 @@ def jax_contender(torso: str, seeds: int, device: jax.Device) -> Contender:
     def call() -> int:
         u0 = jax.device_put(np.int32(box["u"]), device)
         box["state"] = jax.block_until_ready(run_jit(box["state"], u0))
-        box["u"] += UPDATES_PER_CALL
-        return seeds * UPDATES_PER_CALL
+        box["u"] += per_call
+        return seeds * per_call
 
     start = time.perf_counter()
     call()
-    contender = Contender(f"{torso}", seeds, call)
+    contender = Contender(torso, seeds, call)
     contender.compile_s = time.perf_counter() - start
     return contender
 
@@ -475,8 +476,9 @@ def main(argv: list[str] | None = None) -> int:
         "--train-steps",
         type=int,
         nargs="+",
-        default=[5_000, 2_000],
-        help="steps per seed of each --train-seeds entry (both envs; >= 2 chunks of 1,000)",
+        default=[4_000, 1_500],
+        help="ReachImage-v0's steps per seed, per --train-seeds entry (above learning_starts, "
+        "1,000: the first chunk, not timed; Reach-v0 runs --reach-factor times as many)",
     )
     parser.add_argument(
         "--reach-factor",
@@ -505,7 +507,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{CONFIG.net_arch} -> {NUM_ACTIONS} actions (reach_er_tn full scale); batch "
         f"{CONFIG.batch_size}, {CONFIG.optimizer} lr {CONFIG.learning_rate}, clip "
         f"{CONFIG.max_grad_norm}, {CONFIG.loss} loss; JAX on one device ({device}), "
-        f"{UPDATES_PER_CALL} updates per call, a pool of {POOL} batches per seed; "
+        f"{UPDATES_PER_CALL} updates per call (nn.Conv: 2), a pool of {POOL} batches per seed; "
         f"{args.rounds} rounds of >= {args.round_s} s per contender, alternating"
     )
     print(flush=True)
@@ -562,6 +564,11 @@ def main(argv: list[str] | None = None) -> int:
         target = "<= 80" if seeds == 8 else None
         label = f"Reach-v0 / ReachImage-v0 env-steps/s, {seeds} seeds"
         ratios.append(ratio_line(label, value, target, value <= 80))
+        value = (
+            by_env["Reach-v0", seeds].steps_per_cpu_s
+            / by_env["ReachImage-v0", seeds].steps_per_cpu_s
+        )
+        ratios.append(ratio_line(label + ", per CPU-second", value, target, value <= 80))
     print(f"\npeak RSS {_common.peak_rss_mib():.0f} MiB; {_common.load_now()}")
 
     _common.write_json(
