@@ -12,7 +12,7 @@ from flax import struct
 
 import jaxdqn
 from compare import assert_same_run
-from jaxdqn.agents.networks import INITS, QNetwork, _initializers
+from jaxdqn.agents.networks import INITS, QNetwork, layer_initializers
 from jaxdqn.envs.core import Box, Environment, EnvParams, EnvState
 
 DTYPES = (jnp.uint8, jnp.bool_, jnp.float32)
@@ -29,12 +29,12 @@ class OldQNetwork(QNetwork):
         batch_shape = x.shape[:-3]
         x = x.reshape((-1, *x.shape[-3:]))
         for channels in self.cnn_channels:
-            inits = _initializers(self.net_init, 9 * x.shape[-1])
+            inits = layer_initializers(self.net_init, 9 * x.shape[-1])
             x = nn.relu(nn.Conv(channels, (3, 3), strides=(2, 2), padding="SAME", **inits)(x))
         x = x.reshape((*batch_shape, -1))
         for width in self.net_arch:
-            x = nn.relu(nn.Dense(width, **_initializers(self.net_init, x.shape[-1]))(x))
-        head = _initializers(self.net_init, x.shape[-1])
+            x = nn.relu(nn.Dense(width, **layer_initializers(self.net_init, x.shape[-1]))(x))
+        head = layer_initializers(self.net_init, x.shape[-1])
         if not self.dueling:
             return nn.Dense(self.num_actions, **head)(x)
         value = nn.Dense(1, **head)(x)

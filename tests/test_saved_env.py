@@ -111,3 +111,16 @@ def test_resume_refuses_changed_environment_parameters(tmp_path):
 def test_repr_is_one_line(random_goal_run):
     text = repr(random_goal_run[0])
     assert len(text) < 200 and "Maze-v0" in text and "seeds=2" in text
+
+
+def test_a_run_saved_before_environments_were_recorded_still_loads_and_evaluates():
+    """``tests/data/run_before_redesign``: a Tank-v0 run saved by jaxdqn before runs recorded
+    their environment, with the greedy returns that version computed for it."""
+    from pathlib import Path
+
+    data = Path(__file__).parent / "data"
+    loaded = jaxdqn.TrainResult.load(data / "run_before_redesign")
+    assert loaded.env is None and loaded.env_id == "Tank-v0"
+    with pytest.warns(UserWarning, match="without its environment"):
+        returns = jaxdqn.evaluate(loaded, episodes=2)
+    np.testing.assert_array_equal(returns, np.load(data / "run_before_redesign_eval.npy"))

@@ -31,7 +31,7 @@ def _uniform(bound: float) -> Callable:
     return init
 
 
-def _initializers(init: str, fan_in: int) -> dict[str, Callable]:
+def layer_initializers(init: str, fan_in: int) -> dict[str, Callable]:
     """``kernel_init`` and ``bias_init`` of one layer whose inputs number ``fan_in``."""
     if init == "torch":
         # variance_scaling(1/3, fan_in, uniform) draws from ±sqrt(3 · (1/3) / fan_in).
@@ -110,12 +110,12 @@ class QNetwork(nn.Module):
             batch_shape = x.shape[:-3]
             x = x.reshape((-1, *x.shape[-3:]))
             for i, channels in enumerate(self.cnn_channels):
-                inits = _initializers(self.net_init, 9 * x.shape[-1])
+                inits = layer_initializers(self.net_init, 9 * x.shape[-1])
                 x = nn.relu(Conv3x3Stride2(channels, **inits, name=f"Conv_{i}")(x))
             x = x.reshape((*batch_shape, -1))
         for width in self.net_arch:
-            x = nn.relu(nn.Dense(width, **_initializers(self.net_init, x.shape[-1]))(x))
-        head = _initializers(self.net_init, x.shape[-1])
+            x = nn.relu(nn.Dense(width, **layer_initializers(self.net_init, x.shape[-1]))(x))
+        head = layer_initializers(self.net_init, x.shape[-1])
         if not self.dueling:
             return nn.Dense(self.num_actions, **head)(x)
         value = nn.Dense(1, **head)(x)
