@@ -69,10 +69,10 @@ def make(env_id: str, **overrides: Any) -> tuple[Environment, EnvParams]:
             f"constructor options: {', '.join(ctor_names) or '(none)'}; "
             f"parameters: {', '.join(param_names)}"
         )
-    for name, value in param_kwargs.items():
-        _check_param(env_id, name, value)
     if param_kwargs:
         params = params.replace(**param_kwargs)
+    for name in param_kwargs:  # as the params hold them (a name may become an index)
+        _check_param(env_id, name, getattr(params, name))
     env.check_params(params)
     env.make_spec = MakeSpec(env_id, ctor_kwargs)
     return env, params

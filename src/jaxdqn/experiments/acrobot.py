@@ -1,12 +1,14 @@
 """Acrobot with DQN, Boltzmann against ε-greedy exploration (``docs/seed-systems.md`` §5): the
 course paper trains one Keras-RL DQN with a Boltzmann policy (softmax over Q) and shows the
-score per episode becoming less negative; here both explorations run over the same seeds on
-the pure-JAX ``Acrobot-v1`` with every other hyperparameter equal (the RL Zoo's Acrobot DQN,
-with two hidden layers of 64 as in the paper's MLP), and each seed is scored by the mean
-return of its last 10 training episodes (the paper's measure, under each method's own
-exploration) and by its greedy return over 10 evaluation episodes."""
+score per episode becoming less negative. Here both explorations run over the same seeds on
+the pure-JAX ``Acrobot-v1`` with Keras-RL's ``DQNAgent`` defaults (``KERAS_RL``; each value
+says whose it is), scored by the mean return of the first and the last 10 training episodes
+(the paper's measure) and by the greedy return over 10 evaluation episodes. ``ZOO_LIKE`` is
+the alternative config this project used before it reproduced Keras-RL's."""
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 import pandas as pd
@@ -30,7 +32,44 @@ ENV_ID = "Acrobot-v1"
 EVAL_EPISODES = 10
 FINAL_EPISODES = 10
 
-_BASE = DQNConfig(
+#: Keras-RL 2's ``DQNAgent`` as the paper would have run it. Keras-RL's defaults:
+#: ``nb_steps_warmup=1000`` (learning_starts), ``train_interval=1`` (train_freq),
+#: ``target_model_update=10000`` (a hard copy every 10,000 steps), ``gamma=0.99``,
+#: ``batch_size=32``, ``enable_double_dqn=False`` (keras-rl2's; keras-rl 1 defaulted to True),
+#: ``delta_clip=inf`` (the loss is 0.5·error², the squared error jaxdqn's "mse" takes without
+#: the 0.5, which under Adam changes only the effective ε), no gradient clipping, Keras's
+#: Glorot-uniform weights and zero biases, ``BoltzmannQPolicy(tau=1)`` and, as the other arm,
+#: the default ``EpsGreedyQPolicy(eps=0.1)``: a constant ε. Keras-RL has no default for these,
+#: so they are this project's choices, taken from Keras-RL's own examples: Adam with learning
+#: rate 1e-3 and ``SequentialMemory(limit=50000)``. The paper gives no budget: 200,000 steps is
+#: this project's, chosen by a pilot run (Keras-RL's examples train 50,000 steps, which with a
+#: hard target copy every 10,000 steps is five copies; both arms were still near the worst
+#: score there). The paper's "two dense ReLU layers" give no widths: (24, 24) is this
+#: project's choice. Keras-RL treats the 500-step time limit as termination; jaxdqn bootstraps
+#: it, as it should.
+KERAS_RL = DQNConfig(
+    total_timesteps=200_000,
+    learning_rate=1e-3,
+    buffer_size=50_000,
+    learning_starts=1_000,
+    batch_size=32,
+    train_freq=1,
+    target_update_interval=10_000,
+    tau=1.0,
+    gamma=0.99,
+    loss="mse",
+    max_grad_norm=math.inf,
+    double_dqn=False,
+    net_arch=(24, 24),
+    net_init="glorot",
+    exploration_initial_eps=0.1,
+    exploration_final_eps=0.1,
+)
+#: The alternative: this project's config, adapted from the RL Zoo's Acrobot DQN, which it
+#: follows in learning rate, buffer, batch, target interval, train_freq and ε schedule but not
+#: in learning_starts (the Zoo's 0), gradient_steps (the Zoo's -1) or widths (the Zoo's
+#: [256, 256]; (64, 64) here, SB3's default).
+ZOO_LIKE = DQNConfig(
     total_timesteps=100_000,
     learning_rate=6.3e-4,
     buffer_size=50_000,
@@ -43,21 +82,50 @@ _BASE = DQNConfig(
     exploration_final_eps=0.1,
     net_arch=(64, 64),
 )
-#: ``full`` is this project's budget (the paper gives none), taken from the RL Zoo's Acrobot
-#: budget (100,000 steps).
-BUDGETS: dict[str, DQNConfig] = {
-    "full": _BASE,
-    "quick": _BASE.replace(total_timesteps=40_000),
-    "tiny": _BASE.replace(
-        total_timesteps=1_500, buffer_size=1_500, learning_starts=200, seed_group_size=2
-    ),
+CONFIGS: dict[str, DQNConfig] = {"keras-rl": KERAS_RL, "zoo-like": ZOO_LIKE}
+ORIGINS: dict[str, str] = {
+    "keras-rl": "Keras-RL's DQNAgent defaults where it has them, this project's choices "
+    "elsewhere (`KERAS_RL` in experiments/acrobot.py says which is which)",
+    "zoo-like": "this project's config (`ZOO_LIKE`, adapted from the RL Zoo's Acrobot DQN)",
 }
-#: The two arms: Keras-RL's BoltzmannQPolicy (τ = 1) and SB3's linear ε schedule.
+
+
+def budgets(base: DQNConfig) -> dict[str, DQNConfig]:
+    """``full`` is ``base``'s own budget (this project's: the paper gives none)."""
+    steps = base.total_timesteps
+    return {
+        "full": base,
+        "quick": base.replace(total_timesteps=steps * 2 // 5),
+        "tiny": base.replace(
+            total_timesteps=1_500,
+            buffer_size=1_500,
+            learning_starts=200,
+            seed_group_size=2,
+            target_update_interval=min(base.target_update_interval, 500),
+        ),
+    }
+
+
+BUDGETS: dict[str, DQNConfig] = budgets(KERAS_RL)
+#: The two arms: Keras-RL's BoltzmannQPolicy (τ = 1) and its ε-greedy policy (the config's ε).
 METHODS: dict[str, dict] = {
     "boltzmann": {"exploration": "boltzmann", "temperature": 1.0},
     "epsilon_greedy": {"exploration": "linear"},
 }
-LABELS = {"boltzmann": "Boltzmann (τ = 1)", "epsilon_greedy": "ε-greedy (1 → 0.1)"}
+
+
+def labels(base: DQNConfig) -> dict[str, str]:
+    start, end = base.exploration_initial_eps, base.exploration_final_eps
+    eps = f"ε = {end:g}" if start == end else f"ε {start:g} → {end:g}"
+    return {"boltzmann": "Boltzmann (τ = 1)", "epsilon_greedy": f"ε-greedy ({eps})"}
+
+
+LABELS = labels(KERAS_RL)
+
+
+def first_returns(result, episodes: int = FINAL_EPISODES) -> np.ndarray:
+    """Mean return of each seed's first ``episodes`` training episodes, ``[S]``."""
+    return np.nanmean(plots.returns_by_episode(result, episodes), axis=1)
 
 
 def final_returns(result, episodes: int = FINAL_EPISODES) -> np.ndarray:
@@ -89,17 +157,24 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
     episodes, mean over seeds with 95% intervals); ``learning_curve.png`` (return against
     environment steps); ``performance_profile.png``; ``summary.md``.
     """
-    base = BUDGETS[scale]
+    run_config(out, "keras-rl", seeds, scale, progress)
+
+
+def run_config(out: Outputs, name: str, seeds: int, scale: str, progress: bool) -> None:
+    """``run`` with one of ``CONFIGS`` (``"keras-rl"``, the paper's, or ``"zoo-like"``)."""
+    base = budgets(CONFIGS[name])[scale]
+    names = labels(base)
     results = _train_methods(out, base, seeds, progress)
     final = {m: final_returns(r) for m, r in results.items()}
     greedy = _greedy_returns(results)
     _write_per_seed(out, results, final, greedy)
     # Score per episode up to the episode every seed reached.
     shortest = int(min(r.episode_counts.min() for r in results.values()))
-    _draw_score_per_episode(out, results, shortest)
-    _draw_learning_curve(out, results)
-    _draw_performance_profiles(out, final, greedy)
-    out.write_text("summary.md", _summary(scale, seeds, base, results, final, greedy, shortest))
+    _draw_score_per_episode(out, results, shortest, names)
+    _draw_learning_curve(out, results, names)
+    _draw_performance_profiles(out, final, greedy, names)
+    text = _summary(scale, seeds, base, results, final, greedy, shortest, names, ORIGINS[name])
+    out.write_text("summary.md", text)
 
 
 def _train_methods(out: Outputs, base: DQNConfig, seeds: int, progress: bool) -> dict:
@@ -139,12 +214,12 @@ def _write_per_seed(out: Outputs, results: dict, final: dict, greedy: dict) -> N
     out.write_csv("per_seed.csv", pd.concat(rows, ignore_index=True))
 
 
-def _draw_score_per_episode(out: Outputs, results: dict, shortest: int) -> None:
+def _draw_score_per_episode(out: Outputs, results: dict, shortest: int, names: dict) -> None:
     """The paper's figure: score per episode, as moving averages over 10 and 50 episodes."""
     fig, axes = plots.figure(6.0, 4.0, ncols=2)
     for ax, window in zip(axes[0], (10, 50), strict=True):
         curves = {
-            LABELS[m]: plots.moving_average(plots.returns_by_episode(r, shortest), window)
+            names[m]: plots.moving_average(plots.returns_by_episode(r, shortest), window)
             for m, r in results.items()
         }
         plot_seed_curves(ax, np.arange(1, shortest + 1), curves, xlabel="episode", ylabel="score")
@@ -153,22 +228,22 @@ def _draw_score_per_episode(out: Outputs, results: dict, shortest: int) -> None:
     out.save_figure(fig, "score_per_episode.png")
 
 
-def _draw_learning_curve(out: Outputs, results: dict) -> None:
+def _draw_learning_curve(out: Outputs, results: dict, names: dict) -> None:
     fig, axes = plots.figure()
     grid = {m: plots.returns_on_grid(r, num_points=50) for m, r in results.items()}
-    plot_step_curves(axes[0, 0], grid, LABELS, ylabel="return")
+    plot_step_curves(axes[0, 0], grid, names, ylabel="return")
     axes[0, 0].set_title("Acrobot-v1: training return against steps")
     out.save_figure(fig, "learning_curve.png")
 
 
-def _draw_performance_profiles(out: Outputs, final: dict, greedy: dict) -> None:
+def _draw_performance_profiles(out: Outputs, final: dict, greedy: dict, names: dict) -> None:
     thresholds = np.linspace(-500, 0, 101)
     fig, axes = plots.figure(9.0, 3.6, ncols=2)
     measures = (("last 10 training episodes", final), ("greedy evaluation", greedy))
     for ax, (name, scores) in zip(axes[0], measures, strict=True):
         for method, values in scores.items():
             fraction, low, high = performance_profile(values, thresholds)
-            (line,) = ax.step(thresholds, fraction, where="post", label=LABELS[method])
+            (line,) = ax.step(thresholds, fraction, where="post", label=names[method])
             ax.fill_between(thresholds, low, high, step="post", color=line.get_color(), alpha=0.2)
         ax.set_xlabel("score τ")
         ax.set_ylabel("fraction of seeds with score > τ")
@@ -178,34 +253,36 @@ def _draw_performance_profiles(out: Outputs, final: dict, greedy: dict) -> None:
     out.save_figure(fig, "performance_profile.png")
 
 
-def _summary(scale, seeds, base, results, final, greedy, shortest) -> str:
+def _summary(scale, seeds, base, results, final, greedy, shortest, names, origin) -> str:
+    first = {m: first_returns(r) for m, r in results.items()}
+    measures = (("first", first), ("final", final), ("greedy", greedy))
     summaries = {
-        (kind, m): stats.summarize(values[m])
-        for kind, values in (("final", final), ("greedy", greedy))
-        for m in METHODS
+        (kind, m): stats.summarize(values[m]) for kind, values in measures for m in METHODS
     }
     differences = {
         kind: mean_difference_ci(values["boltzmann"], values["epsilon_greedy"])
-        for kind, values in (("final", final), ("greedy", greedy))
+        for kind, values in measures
     }
     lines = [
         f"# Acrobot-v1: Boltzmann vs ε-greedy DQN ({scale} scale, {seeds} seeds each)",
         "",
-        f"Shared config: `{config_changes(base)}`. Boltzmann: softmax over Q / 1 (Keras-RL's "
-        "BoltzmannQPolicy); ε-greedy: SB3's linear schedule 1 → 0.1 over 12% of the run.",
+        f"Shared config: `{config_changes(base)}`: {origin}. The paper gives no budget: "
+        f"{base.total_timesteps:,} steps is this project's. Boltzmann: softmax over Q / 1 "
+        f"(Keras-RL's BoltzmannQPolicy); {names['epsilon_greedy']}.",
         "",
         "| exploration | measure | mean [95% CI] | median [95% CI] | IQM [95% CI] | "
         "IQR | diverged |",
         "|---|---|---|---|---|---|---|",
     ]
+    measure_names = {
+        "first": f"first {FINAL_EPISODES} training episodes",
+        "final": f"last {FINAL_EPISODES} training episodes",
+        "greedy": f"greedy, {EVAL_EPISODES} episodes",
+    }
     for (kind, method), summary in summaries.items():
-        measure = (
-            f"last {FINAL_EPISODES} training episodes"
-            if kind == "final"
-            else f"greedy, {EVAL_EPISODES} episodes"
-        )
+        measure = measure_names[kind]
         lines.append(
-            f"| {LABELS[method]} | {measure} | {format_ci(summary)} | "
+            f"| {names[method]} | {measure} | {format_ci(summary)} | "
             f"{format_ci(summary, 'median')} | {format_ci(summary, 'iqm')} | "
             f"{summary['q25']:.1f} – {summary['q75']:.1f} | "
             f"{int(np.sum(results[method].diverged))} |"
@@ -217,8 +294,7 @@ def _summary(scale, seeds, base, results, final, greedy, shortest) -> str:
         "",
     ]
     for kind, (difference, low, high) in differences.items():
-        name = "last 10 training episodes" if kind == "final" else "greedy evaluation"
-        lines.append(f"- {name}: {difference:+.1f} [{low:+.1f}, {high:+.1f}]")
+        lines.append(f"- {measure_names[kind]}: {difference:+.1f} [{low:+.1f}, {high:+.1f}]")
     lines += ["", "## Finding", "", _finding(summaries, differences, results, shortest)]
     lines += [
         "",
@@ -232,7 +308,7 @@ def _finding(summaries, differences, results, shortest: int) -> str:
     boltzmann = summaries[("final", "boltzmann")]
     epsilon = summaries[("final", "epsilon_greedy")]
     difference, low, high = differences["final"]
-    first = {m: float(np.nanmean(plots.returns_by_episode(r, 10))) for m, r in results.items()}
+    first = {m: float(np.nanmean(first_returns(r))) for m, r in results.items()}
     if np.isfinite(low) and (low > 0 or high < 0):
         better = "Boltzmann" if difference > 0 else "ε-greedy"
         comparison = (

@@ -15,7 +15,7 @@ import pandas as pd
 
 import jaxdqn
 from jaxdqn import plots, stats
-from jaxdqn.experiments.acrobot import BUDGETS, FINAL_EPISODES, final_returns
+from jaxdqn.experiments.acrobot import FINAL_EPISODES, ZOO_LIKE, budgets, final_returns
 from jaxdqn.experiments.outputs import Outputs
 from jaxdqn.experiments.rollout import (
     config_changes,
@@ -34,6 +34,9 @@ GRID_POINTS = 40
 #: Where each arm comes from: the same Acrobot-v1 dynamics, stepped on the host or in JAX.
 ARMS = {"gymnasium": "gymnasium:Acrobot-v1", "jax": "Acrobot-v1"}
 LABELS = {"gymnasium": "Gymnasium (host-stepped)", "jax": "jaxdqn pure-JAX port"}
+
+#: The zoo-like Acrobot config (``acrobot.ZOO_LIKE``), the one its committed results used.
+BUDGETS = budgets(ZOO_LIKE)
 
 
 def curve_differences(a: np.ndarray, b: np.ndarray) -> np.ndarray:
