@@ -13,7 +13,7 @@ follow it).
 Second table: ``vectorization="sync"`` (SyncVectorEnv) against ``"async"`` (AsyncVectorEnv,
 one worker process per sub-env), batched, the measurement behind the host driver's default.
 
-Configuration: the Lunar Lander report's (``SEED_SYSTEMS.md`` §4), as the seed-consistency
+Configuration: the Lunar Lander report's (``docs/seed-systems.md`` §4), as the seed-consistency
 experiment runs it (``seed_consistency.BUDGETS["full"]``, ``--steps`` long): one hidden layer
 of 64, Adam 5e-4, batch 64, ``train_freq=4``, soft target update τ=1e-3 at every learning
 step, no gradient clipping.

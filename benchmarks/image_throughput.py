@@ -64,7 +64,7 @@ import _common
 import jaxdqn
 from jaxdqn.agents.buffer import Batch
 from jaxdqn.agents.dqn import dqn_loss, make_optimizer
-from jaxdqn.agents.networks import QNetwork, _initializers, q_network
+from jaxdqn.agents.networks import QNetwork, layer_initializers, q_network
 from jaxdqn.experiments.reach_er_tn import SCALES
 
 CONFIG, IMAGE_SIZE = SCALES["full"]
@@ -137,7 +137,7 @@ class CandidateQNetwork(QNetwork):
         batch_shape = x.shape[:-3]
         x = x.reshape((-1, *x.shape[-3:]))
         for i, channels in enumerate(self.cnn_channels):
-            inits = _initializers(self.net_init, 9 * x.shape[-1])
+            inits = layer_initializers(self.net_init, 9 * x.shape[-1])
             name = f"Conv_{i}"
             if self.torso == "nn.Conv":
                 conv = nn.Conv(channels, (3, 3), (2, 2), "SAME", **inits, name=name)
@@ -148,8 +148,8 @@ class CandidateQNetwork(QNetwork):
             x = nn.relu(conv(x))
         x = x.reshape((*batch_shape, -1))
         for width in self.net_arch:
-            x = nn.relu(nn.Dense(width, **_initializers(self.net_init, x.shape[-1]))(x))
-        return nn.Dense(self.num_actions, **_initializers(self.net_init, x.shape[-1]))(x)
+            x = nn.relu(nn.Dense(width, **layer_initializers(self.net_init, x.shape[-1]))(x))
+        return nn.Dense(self.num_actions, **layer_initializers(self.net_init, x.shape[-1]))(x)
 
 
 CANDIDATE_CONVS = {"lax patches": conv_lax_patches, "space-to-depth": conv_space_to_depth}

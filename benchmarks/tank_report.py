@@ -1,6 +1,6 @@
 """The tank report's run over many seeds: SB3-default DQN on Tank-v0, then greedy scores.
 
-The CHEG305 report (``SEED_SYSTEMS.md`` §3) trained Stable-Baselines3's DQN with its
+The CHEG305 report (``docs/seed-systems.md`` §3) trained Stable-Baselines3's DQN with its
 defaults for 400,000 steps on one seed and tested it: scores 968 and 927 out of 1000. This is
 that run, ``DQNConfig(total_timesteps=400_000)`` (SB3 defaults), over 16 seeds at once,
 followed by ``jaxdqn.evaluate(result, episodes=10)``: each seed's final greedy network on 10
