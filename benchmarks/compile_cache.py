@@ -2,8 +2,8 @@
 
 The same small ``jaxdqn train`` runs in fresh processes: first with an empty cache folder
 (``JAXDQN_CACHE_DIR``), then again with the cache it left, then with the cache off. Each row is
-the wall time of the whole process and the time until its first progress line (training has
-started: the first chunk is compiled and ran).
+the wall time of the whole process and the time until its first progress line with a rate
+(training has started: the first chunk is compiled and ran).
 
     python benchmarks/compile_cache.py              # Tank-v0, 16 seeds, 20k steps
     python benchmarks/compile_cache.py --repeats 3  # alternate cold and warm three times
@@ -34,7 +34,7 @@ def run_once(cache: str, out: Path, args) -> tuple[float, float]:
     )
     first = float("nan")
     for line in process.stderr:
-        if line.startswith("step ") and first != first:
+        if "env-steps/s" in line and first != first:  # after the first chunk, not "compiling"
             first = time.perf_counter() - start
     if process.wait() != 0:
         raise SystemExit(f"the run failed: {' '.join(command)}")
