@@ -31,7 +31,12 @@ PROMISED: dict[str, dict[str, list[str]]] = {
         "csv": ["per_seed.csv"],
     },
     "reach-er-tn": {
-        "png": ["vec_reward_comparison.png", "image_reward_comparison.png", "final_returns.png"],
+        "png": [
+            "vec_reward_comparison.png",
+            "image_reward_comparison.png",
+            "final_returns.png",
+            "reward_functions.png",
+        ],
         "gif": [
             f"{kind}_trajectories_ER_{er}_TN_{tn}.gif"
             for kind in ("vec", "image")
@@ -93,7 +98,8 @@ def test_finished_sub_runs_are_kept(experiment):
     assert runs, "no cached sub-runs"
     assert all((out / "runs" / run / "manifest.json").exists() for run in runs)
     if name == "reach-er-tn":
-        assert len(runs) == 8
+        # 8 cells, and one run per reward function (one budget at tiny scale).
+        assert len(runs) == 8 + 3
 
 
 def test_summary_config_line_names_changes_and_the_initialisation():

@@ -53,12 +53,14 @@ _BASE = DQNConfig(
     net_arch=(64, 64),
     cnn_channels=(16, 32),
 )
-#: Per scale: the config and the image side of ``ReachImage-v0``. ``full`` uses the default
-#: 32×32 image and a (16, 32)-channel CNN; ``quick`` a 16×16 image and an (8, 16) CNN, since a
-#: vmapped convolution on a CPU costs most of the run (the comparison keeps its shape: the
-#: image network still has to learn the geometry from pixels that the vector state gives).
+#: Per scale: the config and the image side of ``ReachImage-v0``. The lecture gives neither a
+#: budget nor an image size: both are this project's, chosen by pilot runs (16 seeds, ER and
+#: TN on) so that image states learn clearly above a random policy. ``full``: 60,000 steps,
+#: 16×16 images and a (16, 32)-channel CNN (32×32 images at 20,000 steps trained 3× slower
+#: per step and scored lower); ``quick``: 10,000 steps and an (8, 16) CNN. The image network
+#: still has to learn from pixels the geometry that the vector state gives.
 SCALES: dict[str, tuple[DQNConfig, int]] = {
-    "full": (_BASE, 32),
+    "full": (_BASE, 16),
     "quick": (_BASE.replace(total_timesteps=10_000, cnn_channels=(8, 16)), 16),
     "tiny": (
         _BASE.replace(
@@ -87,7 +89,9 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
 
     Writes ``per_seed.csv``; ``vec_reward_comparison.png`` and ``image_reward_comparison.png``
     (learning curves of the 4 cells, 95% intervals); ``{vec,image}_trajectories_ER_{b}_TN_{b}.gif``
-    (a greedy episode of seed 0 of each cell); ``final_returns.png``; ``summary.md``.
+    (a greedy episode of seed 0 of each cell); ``final_returns.png``; ``reward_functions.png``
+    (the three reward functions on one measure, the final distance to the target);
+    ``summary.md``.
     """
     base, image_size = SCALES[scale]
     envs = {
@@ -105,10 +109,11 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
     _draw_reward_comparisons(out, results)
     _draw_trajectories(out, results, envs)
     _draw_final_returns(out, scores, summaries)
-    out.write_text(
-        "summary.md",
-        _summary(scale, seeds, base, image_size, results, scores, summaries, random_score),
-    )
+    budgets = REWARD_BUDGETS if scale != "tiny" else (1.0,)
+    distances = _reward_functions(out, base, seeds, progress, budgets)
+    _draw_reward_functions(out, base, distances)
+    text = _summary(scale, seeds, base, image_size, results, scores, summaries, random_score)
+    out.write_text("summary.md", text + _reward_function_summary(base, distances))
 
 
 def _train_cells(out: Outputs, base: DQNConfig, envs: dict, seeds: int, progress: bool) -> dict:
@@ -134,6 +139,104 @@ def _final_scores(results: dict, envs: dict) -> dict:
         for kind in KINDS
     }
     return {key: evaluators[key[0]](result).mean(axis=1) for key, result in results.items()}
+
+
+#: The lecture's "various reward functions": each trains vector states with ER and TN on, at
+#: these fractions of the budget, and all are scored on one measure: the distance from the
+#: end point to the target after the 30 steps of a greedy episode.
+REWARD_BUDGETS = (0.25, 0.5, 1.0)
+
+
+def final_distances(result, env_pair, episodes: int = EVAL_EPISODES) -> np.ndarray:
+    """Each seed's mean final distance to the target over ``episodes`` greedy episodes, ``[S]``."""
+    env, params = env_pair
+    rollout = make_rollout(env, params, greedy_policy(result, env_pair))
+    out = np.zeros(result.num_seeds)
+    for s in range(result.num_seeds):
+        distances = []
+        for k in range(episodes):
+            states = rollout(seed_params(result, s), 2**20 + k).states
+            distances.append(np.linalg.norm(states.end_point[-1] - states.target[-1]))
+        out[s] = np.mean(distances)
+    return out
+
+
+def _reward_functions(
+    out: Outputs, base: DQNConfig, seeds: int, progress: bool, budgets=REWARD_BUDGETS
+) -> dict:
+    """``{(reward_fn, fraction): final distances [S]}`` over the same seeds."""
+    from jaxdqn.envs.reach import REWARD_FUNCTIONS
+
+    distances = {}
+    for name in REWARD_FUNCTIONS:
+        env_pair = jaxdqn.make("Reach-v0", reward_fn=name)
+        for fraction in budgets:
+            config = base.replace(total_timesteps=int(base.total_timesteps * fraction))
+            result = out.train_run(
+                f"reward_{name}_{fraction:g}",
+                lambda c=config, e=env_pair: jaxdqn.train(c, e, seeds, progress=progress),
+            )
+            distances[name, fraction] = final_distances(result, env_pair)
+    return distances
+
+
+def _draw_reward_functions(out: Outputs, base: DQNConfig, distances: dict) -> None:
+    fig, axes = plots.figure()
+    names = sorted({name for name, _ in distances})
+    fractions = sorted({f for _, f in distances})
+    steps = np.asarray(fractions) * base.total_timesteps
+    for name in names:
+        rows = np.stack([distances[name, f] for f in fractions], axis=1)
+        mean, low, high = plots.mean_and_interval(rows)
+        (line,) = axes[0, 0].plot(steps, mean, marker="o", label=name)
+        axes[0, 0].fill_between(steps, low, high, color=line.get_color(), alpha=0.2)
+    axes[0, 0].set_xlabel("training steps (each point its own run)")
+    axes[0, 0].set_ylabel("final distance to the target")
+    axes[0, 0].set_title("Reach-v0, ER and TN on: reward functions on one measure")
+    axes[0, 0].grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    out.save_figure(fig, "reward_functions.png")
+
+
+def _reward_function_summary(base: DQNConfig, distances: dict) -> str:
+    names = sorted({name for name, _ in distances})
+    fractions = sorted({f for _, f in distances})
+    header = " | ".join(f"{int(f * base.total_timesteps):,} steps" for f in fractions)
+    lines = [
+        "",
+        "## Reward functions",
+        "",
+        "Vector states, ER and TN on, the same seeds; each budget is its own run (its ε "
+        "schedule scaled to it). Measure, common to all: the distance from the end point to "
+        f"the target after a greedy episode, mean of {EVAL_EPISODES} episodes per seed, then "
+        "mean over seeds [95% bootstrap CI] (lower is better).",
+        "",
+        f"| reward function | {header} |",
+        "|---|" + "---|" * len(fractions),
+    ]
+    for name in names:
+        cells = []
+        for f in fractions:
+            summary = stats.summarize(distances[name, f])
+            cells.append(format_ci(summary, digits=3))
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    last = {name: distances[name, fractions[-1]] for name in names}
+    best = min(names, key=lambda n: np.mean(last[n]))
+    differences = {n: mean_difference_ci(last[best], last[n]) for n in names if n != best}
+    comparisons = [f"{best} − {n}: {_interval(d)}" for n, d in differences.items()]
+    separated = all(np.isfinite(d[2]) and d[2] < 0 for d in differences.values())
+    verdict = (
+        f"{best} ends closest to the target, and every interval excludes 0"
+        if separated
+        else f"{best} ends closest to the target on average, but not every interval excludes "
+        "0: the functions are not all distinguishable at this number of seeds"
+    )
+    lines += [
+        "",
+        f"At the full budget {verdict}. Differences of the mean final distance, 95% bootstrap "
+        f"interval: {'; '.join(comparisons)}. Figure: `reward_functions.png`.",
+    ]
+    return "\n".join(lines) + "\n"
 
 
 def _write_per_seed(out: Outputs, results: dict, scores: dict) -> None:
