@@ -419,6 +419,11 @@ def _train_into(args: argparse.Namespace, config: DQNConfig, env: Any, output, w
     left = output.commit()
     print(text)
     print(f"saved to {output.target}")
+    if "learning_curve.png" not in files:
+        print(
+            "jaxdqn: no learning_curve.png: it needs pip install 'jaxdqn[experiments]'",
+            file=sys.stderr,
+        )
     if left:
         print(
             f"jaxdqn: the replaced run's folder {output.old_path} is kept: it holds files "
