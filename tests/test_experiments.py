@@ -108,3 +108,17 @@ def test_summary_config_line_names_changes_and_the_initialisation():
 
     assert config_changes(DQNConfig()) == "net_init=torch"
     assert config_changes(DQNConfig(gamma=0.9, net_init="lecun")) == "gamma=0.9, net_init=lecun"
+
+
+def test_tank_reports_the_report_protocol_beside_greedy(experiment):
+    name, out = experiment
+    if name != "tank":
+        pytest.skip("tank only")
+    from jaxdqn.experiments.tank import PROTOCOLS
+
+    scores = pd.read_csv(out / "protocol_scores.csv")
+    # Two SB3 warm-ups × two protocols × every seed × 10 episodes.
+    assert len(scores) == 2 * len(PROTOCOLS) * SEEDS * 10
+    assert set(scores["protocol"]) == {"greedy", "report"}
+    text = (out / "summary.md").read_text()
+    assert "## The report's test protocol" in text and "968 and 927" in text

@@ -48,6 +48,15 @@ CONFIGS: dict[str, DQNConfig] = {
 }
 
 
+#: The report's test protocol (its appendix): ``model.predict(obs)`` without
+#: ``deterministic=True`` acts ε-greedily with SB3's final ε, 0.05, and the test loop sets the
+#: set point to 55 once ``length >= 500``. Beside it, jaxdqn's greedy evaluation.
+PROTOCOLS: dict[str, tuple[float, bool]] = {"greedy": (0.0, False), "report": (0.05, True)}
+#: SB3's default ``learning_starts`` before 2.3.0 (the report imports ``gym``: an SB3 1.x) and
+#: now, per scale (scaled with the budget below ``full``).
+OLD_SB3_LEARNING_STARTS = {"full": 50_000, "quick": 7_500, "tiny": 500}
+
+
 def plot_level(ax, episode: Episode, title: str) -> None:
     """The report's figure: height against time, the set point (green) and its ±2 band."""
     heights = episode.field("height")
@@ -98,7 +107,8 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
 
     Writes ``per_seed.csv``; ``level_random.png``, ``level_trained.png`` and
     ``setpoint_change.png`` (level against time with the set point and its ±2 band);
-    ``learning_curve.png``; ``trained_episode.gif``; ``summary.md``.
+    ``learning_curve.png``; ``trained_episode.gif``; ``protocol_scores.csv`` (the report's
+    test protocol beside greedy evaluation, for both SB3 warm-ups); ``summary.md``.
     """
     config = CONFIGS[scale]
     env, env_params = jaxdqn.make(ENV_ID)
@@ -113,7 +123,80 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
     change = _draw_episodes(out, env, env_params, result, shown)
     _draw_learning_curve(out, result, random_scores)
     summary = _summary(scale, config, result, scores, random_scores, shown, change)
-    out.write_text("summary.md", summary)
+    protocol = _protocol_scores(out, scale, config, result, seeds, progress)
+    out.write_text("summary.md", summary + _protocol_summary(protocol))
+
+
+def _protocol_scores(out: Outputs, scale: str, config: DQNConfig, result, seeds, progress):
+    """``{(learning_starts, protocol): episode scores [S, EVAL_EPISODES]}``: today's SB3
+    warm-up (the main run) and the report's SB3 1.x one, each scored both ways."""
+    old = config.replace(learning_starts=OLD_SB3_LEARNING_STARTS[scale])
+    runs = {
+        config.learning_starts: result,
+        old.learning_starts: out.train_run(
+            "dqn_old_sb3_warmup",
+            lambda: jaxdqn.train(old, ENV_ID, seeds, progress=progress),
+        ),
+    }
+    report_env = jaxdqn.make(
+        ENV_ID, setpoint_change_step=CHANGE_STEP, setpoint_change_value=CHANGE_VALUE
+    )
+    scores = {}
+    for warmup, run_result in runs.items():
+        for name, (epsilon, change) in PROTOCOLS.items():
+            env = report_env if change else None
+            scores[warmup, name] = jaxdqn.evaluate(
+                run_result, env=env, episodes=EVAL_EPISODES, epsilon=epsilon
+            )
+    rows = [
+        {"learning_starts": w, "protocol": p, "seed": int(s), "episode": k, "score": float(v)}
+        for (w, p), values in scores.items()
+        for s, row in zip(result.seeds, values, strict=True)
+        for k, v in enumerate(row)
+    ]
+    out.write_csv("protocol_scores.csv", pd.DataFrame(rows))
+    return scores
+
+
+def _protocol_summary(scores: dict) -> str:
+    lines = [
+        "",
+        "## The report's test protocol",
+        "",
+        "Each seed's mean score over its evaluation episodes, then over seeds [95% bootstrap "
+        "CI]. *report*: ε = 0.05 (SB3's `predict` without `deterministic=True`) and the set "
+        f"point moved to {CHANGE_VALUE:.0f} at step {CHANGE_STEP}; *greedy*: jaxdqn's "
+        "evaluation. `learning_starts` 50,000 is SB3's default before 2.3.0 (the report's SB3 "
+        "1.x), 100 today's. Where the report's 968 and 927 fall among single test episodes: "
+        "their percentile in each cell's episode scores (all seeds).",
+        "",
+        "| learning_starts | protocol | median seed score [95% CI] | mean [95% CI] | "
+        "episodes ≥ 900 | percentile of 927 / 968 |",
+        "|---|---|---|---|---|---|",
+    ]
+    for (warmup, name), values in scores.items():
+        summary = stats.summarize(values.mean(axis=1))
+        episodes = values.reshape(-1)
+        below = [100.0 * np.mean(episodes < x) for x in (927, 968)]
+        lines.append(
+            f"| {warmup:,} | {name} | {format_ci(summary, 'median')} | "
+            f"{format_ci(summary)} | {np.mean(episodes >= 900):.0%} | "
+            f"{below[0]:.0f} / {below[1]:.0f} |"
+        )
+    report = {w: scores[w, "report"].reshape(-1) for w, _ in scores}
+    spans = {w: np.quantile(v, [0.025, 0.975]) for w, v in report.items()}
+    inside = {w: all(lo <= x <= hi for x in (927, 968)) for w, (lo, hi) in spans.items()}
+    words = "; ".join(
+        f"with learning_starts {w:,} the middle 95% of report-protocol episodes is "
+        f"[{lo:.0f}, {hi:.0f}], which {'holds' if inside[w] else 'does not hold'} both"
+        for w, (lo, hi) in spans.items()
+    )
+    lines += [
+        "",
+        f"Do 968 and 927 fall inside jaxdqn's distribution? {words[0].upper()}{words[1:]}.",
+        "",
+    ]
+    return "\n".join(lines)
 
 
 def _write_per_seed(out: Outputs, result, eval_returns: np.ndarray) -> None:
