@@ -14,6 +14,7 @@ import numpy as np
 import pytest
 
 import jaxdqn
+from cli_args import TINY_LEARNER
 
 ARGV = [
     "train",
@@ -25,12 +26,7 @@ ARGV = [
     "3000",
     "--chunk-steps",
     "250",
-    "--learning-starts",
-    "100",
-    "--seed_group_size",
-    "2",
-    "--net-arch",
-    "16",
+    *TINY_LEARNER,
     "--eval-episodes-final",
     "2",
     "--quiet",

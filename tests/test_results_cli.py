@@ -10,21 +10,8 @@ import pandas as pd
 import pytest
 
 import jaxdqn
+from cli_args import TINY
 from jaxdqn.cli import main
-
-TINY = [
-    "--total-timesteps",
-    "400",
-    "--learning-starts",
-    "100",
-    "--seed_group_size",
-    "2",
-    "--net-arch",
-    "16",
-    "--eval-episodes-final",
-    "2",
-    "--quiet",
-]
 
 
 @pytest.fixture(scope="module")

@@ -9,6 +9,7 @@ import stat
 import numpy as np
 import pytest
 
+from cli_args import TINY
 from jaxdqn import TrainResult
 from jaxdqn import checkpoint as ckpt
 from jaxdqn.cli import main
@@ -21,20 +22,6 @@ from jaxdqn.rundir import (
     staging_path,
     write_owned,
 )
-
-TINY = [
-    "--total-timesteps",
-    "400",
-    "--learning-starts",
-    "100",
-    "--seed_group_size",
-    "2",
-    "--net-arch",
-    "16",
-    "--eval-episodes-final",
-    "2",
-    "--quiet",
-]
 
 
 def _finished_run(directory):
