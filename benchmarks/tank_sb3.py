@@ -14,6 +14,9 @@ interrupted run keeps what it finished and a rerun skips it.
 
     python benchmarks/tank_sb3.py --out runs/tank_sb3.jsonl                  # 8 seeds × both
     python benchmarks/tank_sb3.py --out runs/tank_sb3.jsonl --learning-starts 100
+    # then, beside jaxdqn's scores from `jaxdqn experiment tank --scale full`:
+    python benchmarks/tank_sb3.py --out runs/tank_sb3.jsonl --compare runs/tank-full/protocol_scores.csv \
+        --figure runs/sb3_vs_jaxdqn.png
 """
 
 from __future__ import annotations
@@ -81,6 +84,75 @@ def train_and_score(job: tuple[int, int, int]) -> dict:
     }
 
 
+def compare(sb3_file: Path, jaxdqn_csv: Path, figure: Path | None) -> str:
+    """A markdown table: per (learning_starts, protocol), each trainer's seed scores (mean of
+    its episodes) as median and mean [95% bootstrap CI], and SB3 − jaxdqn's mean difference
+    with its interval (seeds resampled within each trainer)."""
+    import numpy as np
+    import pandas as pd
+
+    from jaxdqn.experiments.rollout import mean_difference_ci
+    from jaxdqn.stats import summarize
+
+    rows = [json.loads(line) for line in sb3_file.read_text().splitlines()]
+    ours = pd.read_csv(jaxdqn_csv)
+    lines = [
+        "| learning_starts | protocol | jaxdqn seeds: median / mean [95% CI] | "
+        "SB3 seeds: median / mean [95% CI] | SB3 − jaxdqn, mean [95% CI] |",
+        "|---|---|---|---|---|",
+    ]
+    cells = {}
+    for warmup in sorted({r["learning_starts"] for r in rows}):
+        for protocol in ("greedy", "report"):
+            sb3 = np.array([np.mean(r[protocol]) for r in rows if r["learning_starts"] == warmup])
+            mine = ours[(ours.learning_starts == warmup) & (ours.protocol == protocol)]
+            jax_scores = mine.groupby("seed")["score"].mean().to_numpy()
+            if sb3.size == 0 or jax_scores.size == 0:
+                continue
+            cells[warmup, protocol] = (jax_scores, sb3)
+            a, b = summarize(jax_scores), summarize(sb3)
+            diff = mean_difference_ci(sb3, jax_scores)
+            lines.append(
+                f"| {warmup:,} | {protocol} | {a['median']:.1f} / {a['mean']:.1f} "
+                f"[{a['mean_ci'][0]:.1f}, {a['mean_ci'][1]:.1f}] (n={jax_scores.size}) | "
+                f"{b['median']:.1f} / {b['mean']:.1f} [{b['mean_ci'][0]:.1f}, "
+                f"{b['mean_ci'][1]:.1f}] (n={sb3.size}) | {diff[0]:+.1f} "
+                f"[{diff[1]:+.1f}, {diff[2]:+.1f}] |"
+            )
+    if figure is not None and cells:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        import matplotlib.pyplot as plt
+
+        fig, ax = plt.subplots(figsize=(8, 4))
+        for x, (jax_scores, sb3) in enumerate(cells.values()):
+            ax.scatter(
+                np.full(jax_scores.size, x - 0.12),
+                jax_scores,
+                s=10,
+                color="C0",
+                label="jaxdqn" if x == 0 else None,
+            )
+            ax.scatter(
+                np.full(sb3.size, x + 0.12),
+                sb3,
+                s=10,
+                color="C1",
+                label="Stable-Baselines3" if x == 0 else None,
+            )
+        for value in (968, 927):
+            ax.axhline(value, color="grey", ls=":", lw=0.8)
+        ax.set_xticks(range(len(cells)), [f"ls {w:,}\n{p}" for w, p in cells])
+        ax.set_ylabel("seed score (mean of 10 test episodes)")
+        ax.set_title("Tank-v0, 400k steps: jaxdqn and SB3 seeds (dotted: the report's 968, 927)")
+        ax.legend(fontsize=8)
+        ax.grid(alpha=0.3)
+        figure.parent.mkdir(parents=True, exist_ok=True)
+        fig.savefig(figure, dpi=110, bbox_inches="tight")
+    return "\n".join(lines)
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, default=8)
@@ -88,8 +160,14 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--learning-starts", type=int, nargs="+", default=[100, 50_000])
     parser.add_argument("--processes", type=int, default=os.cpu_count() or 1)
     parser.add_argument("--out", required=True, help="JSON-lines file of finished runs")
+    parser.add_argument("--compare", help="jaxdqn's protocol_scores.csv: print the comparison")
+    parser.add_argument("--figure", help="with --compare: draw the seed scores side by side")
     args = parser.parse_args(argv)
     out = Path(args.out)
+    if args.compare:
+        figure = Path(args.figure) if args.figure else None
+        print(compare(out, Path(args.compare), figure))
+        return 0
     done = set()
     if out.exists():
         for line in out.read_text().splitlines():
