@@ -12,7 +12,12 @@ from PIL import Image
 
 from jaxdqn.experiments import run_experiment
 from jaxdqn.experiments.acrobot_gym_vs_jax import curve_differences
-from jaxdqn.experiments.seed_consistency import episodes_to_solve
+from jaxdqn.experiments.seed_consistency import (
+    LEARNING_STARTS,
+    TRAIN_FREQS,
+    episodes_to_solve,
+    open_setting,
+)
 
 
 def test_episodes_to_solve_readings():
@@ -32,13 +37,23 @@ def test_episodes_to_solve_readings():
 def test_tiny_experiment_writes_every_file(tmp_path):
     out = tmp_path / "lunar"
     run_experiment("seed-consistency", out, seeds=2, scale="tiny", progress=False)
-    for name in ("score_per_episode.png", "episodes_to_solve.png"):
+    for name in ("score_per_episode.png", "episodes_to_solve.png", "epsilon_per_episode.png"):
         with Image.open(out / name) as image:
             assert image.format == "PNG" and image.size[0] > 100
     frame = pd.read_csv(out / "per_seed.csv")
     assert list(frame.seed) == [0, 1] and (frame.episodes > 0).all()
+    # Every open setting, each with the statistics' seeds and the report's seed 42 beside them.
+    sensitivity = pd.read_csv(out / "sensitivity.csv")
+    cells = sensitivity.groupby(["train_freq", "learning_starts"]).seed.apply(list)
+    assert dict(cells) == {(tf, ls): [0, 1, 42] for tf in TRAIN_FREQS for ls in LEARNING_STARTS}
+    main = sensitivity[(sensitivity.train_freq == 4) & (sensitivity.learning_starts == 64)]
+    assert main.episodes.tolist()[:2] == frame.episodes.tolist()
+    # A setting is a different run: learning every step changes what the seeds do.
+    other = sensitivity[(sensitivity.train_freq == 1) & (sensitivity.learning_starts == 64)]
+    assert not np.array_equal(main.best_return, other.best_return)
     summary = (out / "summary.md").read_text()
     assert "first episode ≥ 200" in summary and "0/2 seeds" in summary
+    assert "## The open settings" in summary and "Seed 42" in summary
 
 
 def test_curve_differences_see_a_shift_and_not_noise():
@@ -68,3 +83,15 @@ def test_tiny_acrobot_both_ways_writes_every_file(tmp_path):
     )
     summary = (out / "summary.md").read_text()
     assert "## Finding" in summary and "Gymnasium − JAX" in summary
+
+
+def test_open_setting_keeps_the_soft_update_at_every_learning_step():
+    from jaxdqn.experiments.seed_consistency import BUDGETS
+
+    config = open_setting(BUDGETS["full"], train_freq=1, learning_starts=1_000)
+    assert (config.train_freq, config.target_update_interval, config.learning_starts) == (
+        1,
+        1,
+        1_000,
+    )
+    assert config.tau == BUDGETS["full"].tau and config.total_timesteps == 600_000

@@ -4,7 +4,14 @@ The TU Delft report trains one DQN on Gymnasium's LunarLander (8 → 64 ReLU →
 ε 1.0 × 0.995 per episode down to 0.01) and reads "solved after 683 episodes" for seed 42
 (mean 729 over 10 seeds); here every seed runs that configuration at once through the host
 trainer (``jaxdqn.drivers.host``: Box2D steps on the host, the learner jitted on the device),
-and each seed's episodes to solve are read both ways (``episodes_to_solve``)."""
+and each seed's episodes to solve are read both ways (``episodes_to_solve``).
+
+The report leaves two settings open: how often the agent learns and when it starts. Its
+other hyperparameters are those of Udacity's DQN example (``dqn/solution/dqn_agent.py`` in
+``udacity/deep-reinforcement-learning``: buffer 1e5, batch 64, γ 0.99, τ 1e-3, learning rate
+5e-4, ``UPDATE_EVERY = 4``, learning once the memory holds more than 64 transitions), whose
+two answers are the main run's. The experiment also runs the other three cells of
+``TRAIN_FREQS`` × ``LEARNING_STARTS`` and seed 42, the report's."""
 
 from __future__ import annotations
 
@@ -23,6 +30,17 @@ DEFAULT_SEEDS = 10
 ENV_ID = "gymnasium:LunarLander-v3"
 SOLVED = 200.0
 WINDOW = 100
+#: The two settings the report leaves open, each at two values; the first of each is the main
+#: run's (Udacity's example: ``UPDATE_EVERY = 4``, learning once the memory holds more than a
+#: batch of 64). 1 (learn at every step) and 1,000 (a warm-up of one longest episode) are this
+#: project's alternatives.
+TRAIN_FREQS = (4, 1)
+LEARNING_STARTS = (64, 1_000)
+#: The report's seed: trained beside seeds ``0 .. n-1`` and reported in its own row, never
+#: pooled into the statistics (a seed-42 run here shares nothing with the report's PyTorch one
+#: but the number).
+REPORT_SEED = 42
+REPORT_MEAN = 729.0
 
 _BASE = DQNConfig(
     total_timesteps=600_000,
@@ -91,29 +109,83 @@ def _describe(values: np.ndarray) -> str:
     return f"{share} | {solved[0]:.0f} | {spread} |"
 
 
-def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
-    """Train every seed at once, read its episodes to solve, draw the figures, write the summary.
+def open_setting(config: DQNConfig, train_freq: int, learning_starts: int) -> DQNConfig:
+    """``config`` learning every ``train_freq`` steps from step ``learning_starts``, with the
+    soft target update at every learning step, as the report has it."""
+    return config.replace(
+        train_freq=train_freq, target_update_interval=train_freq, learning_starts=learning_starts
+    )
 
-    Writes ``per_seed.csv``; ``score_per_episode.png`` (score per episode and its moving
-    averages over 10, 20 and 50 episodes, one panel per seed); ``episodes_to_solve.png``;
-    ``summary.md`` (share solved, mean and spread of each reading).
+
+def trained_seeds(seeds: int) -> list[int]:
+    """Seeds ``0 .. seeds-1`` and the report's seed 42."""
+    return list(range(seeds)) + ([REPORT_SEED] if seeds <= REPORT_SEED else [])
+
+
+def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
+    """Train every seed at once in each open setting, read episodes to solve, draw, summarize.
+
+    The main run is the report's config with Udacity's answers to the open settings; its
+    seeds ``0 .. seeds-1`` give ``per_seed.csv``, ``score_per_episode.png`` (score per
+    episode and its moving averages over 10, 20 and 50 episodes, one panel per seed) and
+    ``episodes_to_solve.png``. ``sensitivity.csv`` has every setting's seeds (seed 42 too);
+    ``epsilon_per_episode.png`` is the report's Figure 6 from the main run's logged ε.
+    ``summary.md`` has the share solved, mean and spread of each reading per setting.
     """
     config = BUDGETS[scale]
-    result = out.train_run(
-        "lunar_lander", lambda: jaxdqn.train(config, ENV_ID, seeds, progress=progress)
-    )
-    readings = np.array([episodes_to_solve(returns) for returns in _returns(result)])
-    frame = _per_seed(result, readings)
+    runs = {}
+    for train_freq in TRAIN_FREQS:
+        for learning_starts in LEARNING_STARTS:
+            setting = open_setting(config, train_freq, learning_starts)
+            runs[train_freq, learning_starts] = out.train_run(
+                _run_name(train_freq, learning_starts),
+                lambda setting=setting: jaxdqn.train(
+                    setting, ENV_ID, trained_seeds(seeds), progress=progress
+                ),
+            )
+    main = runs[TRAIN_FREQS[0], LEARNING_STARTS[0]]
+    pooled = main.select(slice(0, seeds))
+    readings = np.array([episodes_to_solve(returns) for returns in _returns(pooled)])
+    frame = _per_seed(pooled, readings)
     out.write_csv("per_seed.csv", frame)
-    _draw_score_per_episode(out, result)
+    _draw_score_per_episode(out, pooled)
     fig, axes = plots.figure(6.4, 3.6)
     bars = {
         "mean of last 100 ≥ 200": frame["episodes_to_solve_avg100"].to_numpy(np.float64),
         "first episode ≥ 200": frame["episodes_to_solve_first200"].to_numpy(np.float64),
     }
-    plot_seed_bars(axes[0, 0], result.seeds, bars, ylabel="episodes to solve")
+    plot_seed_bars(axes[0, 0], pooled.seeds, bars, ylabel="episodes to solve")
     out.save_figure(fig, "episodes_to_solve.png")
-    out.write_text("summary.md", _summary(config, scale, seeds, result, readings))
+    sensitivity = _sensitivity(runs)
+    out.write_csv("sensitivity.csv", sensitivity)
+    _draw_epsilon_per_episode(out, main)
+    out.write_text(
+        "summary.md",
+        _summary(config, scale, seeds, pooled, readings)
+        + _sensitivity_summary(sensitivity, seeds, runs),
+    )
+
+
+def _run_name(train_freq: int, learning_starts: int) -> str:
+    if (train_freq, learning_starts) == (TRAIN_FREQS[0], LEARNING_STARTS[0]):
+        return "lunar_lander"
+    return f"lunar_lander_train_freq{train_freq}_learning_starts{learning_starts}"
+
+
+def _sensitivity(runs: dict) -> pd.DataFrame:
+    """One row per (setting, seed): both readings, and Udacity's printed count."""
+    frames = []
+    for (train_freq, learning_starts), result in runs.items():
+        readings = np.array([episodes_to_solve(returns) for returns in _returns(result)])
+        frame = _per_seed(result, readings)
+        frame.insert(0, "learning_starts", learning_starts)
+        frame.insert(0, "train_freq", train_freq)
+        # Udacity's loop prints "Environment solved in {i_episode - 100} episodes" when the
+        # 100-episode mean first reaches 200: the episodes before the solving window.
+        frame["udacity_count"] = frame["episodes_to_solve_avg100"] - WINDOW
+        frame["wall_time_s"] = result.wall_time
+        frames.append(frame)
+    return pd.concat(frames, ignore_index=True)
 
 
 def _returns(result) -> list[np.ndarray]:
@@ -161,14 +233,100 @@ def _draw_score_per_episode(out: Outputs, result) -> None:
     out.save_figure(fig, "score_per_episode.png")
 
 
+def _draw_epsilon_per_episode(out: Outputs, result) -> None:
+    """The report's Figure 6: ε after each episode, the schedule and the main run's log."""
+    fig, axes = plots.figure(6.4, 3.6)
+    ax = axes[0, 0]
+    c = result.config
+    most = int(result.episode_counts.max(initial=1))
+    episodes = np.arange(most + 1)
+    schedule = np.maximum(
+        c.exploration_final_eps, c.exploration_initial_eps * c.epsilon_decay**episodes
+    )
+    ax.plot(episodes, schedule, color="k", lw=1.2, label="max(0.01, 0.995ⁿ)")
+    for s in range(result.num_seeds):
+        ends = result.episode_end_steps[s, : result.episode_counts[s]]
+        done = np.searchsorted(np.sort(ends), result.log_steps, side="right")
+        ax.plot(done, result.epsilon[s], ".", ms=2, alpha=0.5, label="logged" if s == 0 else None)
+    for value, text in ((683, "report, seed 42"), (REPORT_MEAN, "report, mean")):
+        ax.axvline(value, color="0.5", ls="--", lw=0.7)
+        ax.annotate(text, (value, 0.9), rotation=90, fontsize=7, ha="right")
+    ax.set_xlabel("episodes finished")
+    ax.set_ylabel("ε")
+    ax.set_yscale("log")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7)
+    ax.set_title(
+        f"LunarLander-v3: ε per episode ({result.num_seeds} seeds, mean of each log bin)",
+        fontsize=9,
+    )
+    out.save_figure(fig, "epsilon_per_episode.png")
+
+
+def _brief(values: np.ndarray) -> str:
+    """``solved/seeds, mean [95% CI]`` of one reading (the mean over solved seeds)."""
+    solved = values[np.isfinite(values)]
+    share = f"{solved.size}/{values.size}"
+    if solved.size == 0:
+        return share
+    if solved.size == 1:
+        return f"{share}, {solved[0]:.0f}"
+    return f"{share}, {format_ci(stats.summarize(solved), digits=0)}"
+
+
+def _cell(value: float) -> str:
+    return "–" if not np.isfinite(value) else f"{value:.0f}"
+
+
+def _sensitivity_summary(frame: pd.DataFrame, seeds: int, runs: dict) -> str:
+    columns = ("episodes_to_solve_first200", "episodes_to_solve_avg100", "udacity_count")
+    lines = [
+        "",
+        "## The open settings",
+        "",
+        "How often the agent learns (`train_freq`, with the soft update at every learning "
+        "step) and when it starts (`learning_starts`), which the report does not state; "
+        f"seeds 0–{seeds - 1} in each, the same budget. Each cell is solved seeds / seeds, "
+        "then the mean [95% CI] over the solved seeds. Udacity's count is what its example "
+        "prints, the mean-of-100 episode minus 100.",
+        "",
+        "| train_freq | learning_starts | first episode ≥ 200 | mean of last 100 ≥ 200 "
+        "| Udacity's count | wall time |",
+        "|---|---|---|---|---|---|",
+    ]
+    pooled = frame[frame.seed < seeds]
+    for (train_freq, learning_starts), result in runs.items():
+        rows = pooled[
+            (pooled.train_freq == train_freq) & (pooled.learning_starts == learning_starts)
+        ]
+        cells = " | ".join(_brief(rows[c].to_numpy(np.float64)) for c in columns)
+        lines.append(f"| {train_freq} | {learning_starts:,} | {cells} | {result.wall_time:.0f} s |")
+    lines += [
+        "",
+        f"The report: 10 of 10 seeds solved, mean {REPORT_MEAN:.0f}.",
+        "",
+        f"Seed {REPORT_SEED} (the report's: solved after 683 episodes):",
+        "",
+        "| train_freq | learning_starts | first episode ≥ 200 | mean of last 100 ≥ 200 "
+        "| Udacity's count |",
+        "|---|---|---|---|---|",
+    ]
+    for row in frame[frame.seed == REPORT_SEED].itertuples():
+        cells = " | ".join(_cell(getattr(row, c)) for c in columns)
+        lines.append(f"| {row.train_freq} | {row.learning_starts:,} | {cells} |")
+    return "\n".join(lines) + "\n"
+
+
 def _summary(config: DQNConfig, scale: str, seeds: int, result, readings: np.ndarray) -> str:
     counts = result.episode_counts
     lines = [
         f"# LunarLander-v3 DQN: episodes to solve over {seeds} seeds ({scale} scale)",
         "",
-        f"Config: `{config_changes(config)}` — the report's (docs/seed-systems.md §4), "
-        "environments stepped by Gymnasium on the host, the learner jitted and vmapped over "
-        "seeds.",
+        f"Config: `{config_changes(config)}` — the report's (docs/seed-systems.md §4), with "
+        "the two settings it leaves open (`train_freq`, `learning_starts`) from Udacity's DQN "
+        "example, whose other values the report's are; no gradient clipping and the budget "
+        "in steps are this project's. Environments stepped by Gymnasium on the host, the "
+        "learner jitted and vmapped over seeds.",
         f"{config.total_timesteps:,} environment steps per seed; "
         f"{int(counts.min())}–{int(counts.max())} episodes per seed; "
         f"{int(result.diverged.sum())} diverged; wall time {result.wall_time:.0f} s.",
