@@ -11,7 +11,7 @@ import pytest
 from PIL import Image
 
 from jaxdqn.experiments import run_experiment
-from jaxdqn.experiments.acrobot_gym_vs_jax import curve_differences
+from jaxdqn.experiments.acrobot_gym_vs_jax import LABELS, VARIANTS, curve_differences
 from jaxdqn.experiments.seed_consistency import (
     LEARNING_STARTS,
     TRAIN_FREQS,
@@ -74,15 +74,18 @@ def test_tiny_acrobot_both_ways_writes_every_file(tmp_path):
         with Image.open(out / name) as image:
             assert image.format == "PNG" and image.size[0] > 100
     frame = pd.read_csv(out / "per_seed.csv")
-    assert sorted(frame.env.unique()) == ["gymnasium", "jax"]
-    assert list(frame[frame.env == "jax"].seed) == [0, 1]
+    assert sorted(frame.env.unique()) == sorted(["gymnasium", "jax", *VARIANTS])
+    for arm in ("jax", *VARIANTS):
+        assert list(frame[frame.env == arm].seed) == [0, 1]
     assert (frame.episodes > 0).all() and frame.final_return.notna().all()
     # Same dynamics, different random streams: the seeds' runs are not copies of each other.
     assert not np.array_equal(
         frame[frame.env == "jax"].final_return, frame[frame.env == "gymnasium"].final_return
     )
     summary = (out / "summary.md").read_text()
-    assert "## Finding" in summary and "Gymnasium − JAX" in summary
+    assert "## Finding" in summary
+    for arm in ("jax", *VARIANTS):
+        assert f"| {LABELS[arm]} |" in summary
 
 
 def test_open_setting_keeps_the_soft_update_at_every_learning_step():

@@ -6,10 +6,18 @@ JAX's, and the host trainer acts on the host's observations), so a seed's run di
 the two and what must agree is the distribution over seeds: on a grid of environment steps,
 the 95% bootstrap interval of the difference of the two mean learning curves, and the same
 for each seed's final score and its episodes to solve (``seed_consistency.episodes_to_solve``
-with Gymnasium's threshold for Acrobot, −100)."""
+with Gymnasium's threshold for Acrobot, −100).
+
+Two more arms of the port test what could part the curves (``VARIANTS``): the port in
+float64 (JAX's x64 mode, as Gymnasium integrates; x64 also makes JAX's random draws float64,
+so that arm's random streams differ from the float32 port's), and the port reset from the
+initial states Gymnasium draws for the same seed (``shared_resets``), one run per seed."""
 
 from __future__ import annotations
 
+import dataclasses
+
+import jax
 import numpy as np
 import pandas as pd
 
@@ -25,6 +33,7 @@ from jaxdqn.experiments.rollout import (
     plot_step_curves,
 )
 from jaxdqn.experiments.seed_consistency import episodes_to_solve
+from jaxdqn.experiments.shared_resets import environment_for
 
 DEFAULT_SEEDS = 16
 #: Gymnasium's ``reward_threshold`` for Acrobot-v1.
@@ -33,7 +42,17 @@ WINDOW = 100
 GRID_POINTS = 40
 #: Where each arm comes from: the same Acrobot-v1 dynamics, stepped on the host or in JAX.
 ARMS = {"gymnasium": "gymnasium:Acrobot-v1", "jax": "Acrobot-v1"}
-LABELS = {"gymnasium": "Gymnasium (host-stepped)", "jax": "jaxdqn pure-JAX port"}
+#: The port's variants, each compared with Gymnasium like the port itself.
+VARIANTS = ("jax_float64", "jax_gymnasium_resets")
+LABELS = {
+    "gymnasium": "Gymnasium (host-stepped)",
+    "jax": "jaxdqn pure-JAX port",
+    "jax_float64": "port in float64",
+    "jax_gymnasium_resets": "port, Gymnasium's initial states",
+}
+#: Rows of a seed's table of initial states per environment step of the budget: an Acrobot
+#: episode lasts more than 40 steps (a run that outgrows the table is refused, not clamped).
+STEPS_PER_TABLE_ROW = 40
 
 #: The zoo-like Acrobot config (``acrobot.ZOO_LIKE``), the one its committed results used.
 BUDGETS = budgets(ZOO_LIKE)
@@ -54,30 +73,96 @@ def curve_differences(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
-    """Train both arms on the same seeds, compare them, draw the figures, write the summary.
+    """Train every arm on the same seeds, compare each port arm with Gymnasium, draw, summarize.
 
-    Writes ``per_seed.csv``; ``learning_curves.png`` (both curves with their 95% intervals,
-    and their difference with its interval); ``episodes_to_solve.png``; ``summary.md``.
+    Writes ``per_seed.csv``; ``learning_curves.png`` (Gymnasium's and the port's curves with
+    their 95% intervals, and every port arm's difference from Gymnasium with its interval);
+    ``episodes_to_solve.png``; ``summary.md``.
     """
     config = BUDGETS[scale].replace(exploration="linear")
     results = {
         arm: out.train_run(arm, lambda env=env: jaxdqn.train(config, env, seeds, progress=progress))
         for arm, env in ARMS.items()
     }
+    results["jax_float64"] = out.train_run(
+        "jax_float64", lambda: _train_x64(config, seeds, progress)
+    )
+    results["jax_gymnasium_resets"] = _train_from_gymnasium_states(out, config, seeds, progress)
     readings = {arm: _readings(result) for arm, result in results.items()}
     _write_per_seed(out, results, readings)
     grid = {arm: plots.returns_on_grid(r, num_points=GRID_POINTS) for arm, r in results.items()}
-    difference = curve_differences(grid["gymnasium"][1], grid["jax"][1])
-    defined = np.isfinite(difference[:, 1])
-    excludes_zero = defined & ((difference[:, 1] > 0) | (difference[:, 2] < 0))
-    _draw_learning_curves(out, grid, difference, seeds)
+    compared = {}
+    for arm in ("jax", *VARIANTS):
+        difference = curve_differences(grid["gymnasium"][1], grid[arm][1])
+        defined = np.isfinite(difference[:, 1])
+        excludes_zero = defined & ((difference[:, 1] > 0) | (difference[:, 2] < 0))
+        compared[arm] = (difference, excludes_zero, defined)
+    _draw_learning_curves(out, grid, compared, seeds)
     fig, axes = plots.figure(6.4, 3.6)
     bars = {LABELS[arm]: readings[arm][:, 0] for arm in ("gymnasium", "jax")}
     ylabel = f"episodes until the mean of {WINDOW} ≥ {SOLVED:g}"
     plot_seed_bars(axes[0, 0], results["jax"].seeds, bars, ylabel=ylabel)
     out.save_figure(fig, "episodes_to_solve.png")
-    summary = _summary(config, scale, seeds, results, readings, excludes_zero, defined)
-    out.write_text("summary.md", summary)
+    out.write_text("summary.md", _summary(config, scale, seeds, results, readings, compared))
+
+
+def _train_x64(config, seeds: int, progress: bool):
+    """The port trained with JAX's x64 mode on: its dynamics in float64."""
+    with jax.enable_x64(True):
+        return jaxdqn.train(config, ARMS["jax"], seeds, progress=progress)
+
+
+def _train_from_gymnasium_states(out: Outputs, config, seeds: int, progress: bool):
+    """One run per seed of the port reset from that seed's Gymnasium initial states, stacked."""
+    rows = config.total_timesteps // STEPS_PER_TABLE_ROW + 1
+    runs = []
+    for seed in range(seeds):
+        env = environment_for(seed, rows)
+        result = out.train_run(
+            f"jax_gymnasium_resets/seed_{seed}",
+            lambda env=env, seed=seed: jaxdqn.train(config, env, [seed], progress=progress),
+        )
+        if result.episode_counts[0] >= rows:
+            raise RuntimeError(
+                f"seed {seed} ran {result.episode_counts[0]} episodes, more than its table of "
+                f"{rows} Gymnasium initial states: lower STEPS_PER_TABLE_ROW"
+            )
+        runs.append(result)
+    return stacked(runs)
+
+
+_SEED_ROWS = ("seeds", "loss", "q_mean", "epsilon", "eval_episode_returns", "diverged")
+_SEED_ROWS += ("diverged_step",)
+
+
+def stacked(results: list):
+    """Single-seed (or any) results of one config as one result, episode padding widened."""
+    width = max(r.episode_returns.shape[1] for r in results)
+
+    def widen(a: np.ndarray, fill) -> np.ndarray:
+        return np.pad(a, ((0, 0), (0, width - a.shape[1])), constant_values=fill)
+
+    episodes = {
+        name: np.concatenate([widen(getattr(r, name), fill) for r in results])
+        for name, fill in (
+            ("episode_returns", np.nan),
+            ("episode_lengths", -1),
+            ("episode_end_steps", -1),
+        )
+    }
+    rest = {
+        name: np.concatenate([np.asarray(getattr(r, name)) for r in results]) for name in _SEED_ROWS
+    }
+    return dataclasses.replace(
+        results[0],
+        **episodes,
+        **rest,
+        params=jax.tree.map(lambda *x: np.concatenate(x), *(r.params for r in results)),
+        hyperparams={
+            k: np.concatenate([r.hyperparams[k] for r in results]) for k in results[0].hyperparams
+        },
+        wall_time=float(sum(r.wall_time for r in results)),
+    )
 
 
 def _readings(result) -> np.ndarray:
@@ -109,34 +194,43 @@ def _write_per_seed(out: Outputs, results: dict, readings: dict) -> None:
     out.write_csv("per_seed.csv", pd.concat(rows, ignore_index=True))
 
 
-def _draw_learning_curves(out: Outputs, grid: dict, difference: np.ndarray, seeds: int) -> None:
-    """Both mean learning curves, and their difference with its 95% interval."""
+def _draw_learning_curves(out: Outputs, grid: dict, compared: dict, seeds: int) -> None:
+    """Every arm's mean learning curve, and each port arm's difference from Gymnasium."""
     fig, axes = plots.figure(6.0, 4.0, ncols=2)
     plot_step_curves(axes[0, 0], grid, LABELS, ylabel="episode return")
     axes[0, 0].set_title("mean over seeds, 95% bootstrap interval")
     steps = grid["jax"][0]
     ax = axes[0, 1]
-    ax.plot(steps, difference[:, 0], color="C2", label="Gymnasium − JAX")
-    ax.fill_between(steps, difference[:, 1], difference[:, 2], color="C2", alpha=0.25)
+    for color, (arm, (difference, _, _)) in enumerate(compared.items()):
+        ax.plot(steps, difference[:, 0], color=f"C{color + 2}", label=f"Gymnasium − {LABELS[arm]}")
+        ax.fill_between(
+            steps, difference[:, 1], difference[:, 2], color=f"C{color + 2}", alpha=0.15
+        )
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("environment steps")
     ax.set_ylabel("difference of mean returns")
     ax.set_title("difference, 95% bootstrap interval")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8)
+    ax.legend(fontsize=7)
     fig.suptitle(f"Acrobot-v1 both ways, {seeds} seeds, same config")
     out.save_figure(fig, "learning_curves.png")
 
 
-def _summary(config, scale, seeds, results, readings, excludes_zero, defined) -> str:
+def agrees(final_diff: tuple, count: int, total: int) -> bool:
+    """Whether an arm agrees with Gymnasium: the final-score interval holds 0 and at most a
+    tenth of the step bins (at least 1) exclude 0."""
+    return final_diff[1] <= 0.0 <= final_diff[2] and count <= max(1, round(0.1 * total))
+
+
+def _summary(config, scale, seeds, results, readings, compared) -> str:
     final = {arm: final_returns(r) for arm, r in results.items()}
     summaries = {arm: stats.summarize(v) for arm, v in final.items()}
-    final_diff = mean_difference_ci(final["gymnasium"], final["jax"])
     lines = [
         f"# Acrobot-v1 both ways: Gymnasium against the pure-JAX port ({scale} scale)",
         "",
         f"Config: `{config_changes(config)}`, ε-greedy; {config.total_timesteps:,} steps per "
-        f"seed; the same {seeds} seeds for both.",
+        f"seed; the same {seeds} seeds for every arm. The config is this project's "
+        "(`acrobot.ZOO_LIKE`), and so is the experiment.",
         "",
         f"| env | final score (last {FINAL_EPISODES} episodes), mean [95% CI] | IQM [95% CI] "
         f"| solved (mean of {WINDOW} ≥ {SOLVED:g}) | episodes to solve, mean | wall time |",
@@ -150,28 +244,50 @@ def _summary(config, scale, seeds, results, readings, excludes_zero, defined) ->
             f"| {LABELS[arm]} | {format_ci(summaries[arm])} | {format_ci(summaries[arm], 'iqm')} "
             f"| {solved.size}/{seeds} | {mean_solve} | {result.wall_time:.0f} s |"
         )
-    count, total = int(excludes_zero.sum()), int(defined.sum())
-    agree = final_diff[1] <= 0.0 <= final_diff[2] and count <= max(1, round(0.1 * total))
     lines += [
         "",
         "## Finding",
         "",
-        f"Final score, Gymnasium − JAX: {final_diff[0]:+.1f} [95% CI {final_diff[1]:+.1f}, "
-        f"{final_diff[2]:+.1f}].",
-        f"Learning curve on {total} step bins: the 95% interval of the difference excludes 0 "
-        f"at {count} of them (about {0.05 * total:.0f} expected by chance alone when the two "
-        "are the same).",
+        "| Gymnasium − | final score, mean [95% CI] | step bins whose 95% interval excludes 0 "
+        "| agrees |",
+        "|---|---|---|---|",
+    ]
+    verdicts = {}
+    for arm, (_, excludes_zero, defined) in compared.items():
+        diff = mean_difference_ci(final["gymnasium"], final[arm])
+        count, total = int(excludes_zero.sum()), int(defined.sum())
+        verdicts[arm] = total >= 5 and agrees(diff, count, total)
+        verdict = "–" if total < 5 else "yes" if verdicts[arm] else "no"
+        lines.append(
+            f"| {LABELS[arm]} | {diff[0]:+.1f} [{diff[1]:+.1f}, {diff[2]:+.1f}] "
+            f"| {count} of {total} | {verdict} |"
+        )
+    total = int(compared["jax"][2].sum())
+    lines += [
+        "",
+        f"About {0.05 * total:.0f} of {total} bins exclude 0 by chance alone when two arms are "
+        "the same; an arm agrees when its final-score interval holds 0 and at most "
+        f"{max(1, round(0.1 * total))} bins exclude 0.",
         "",
         (
             "Too few step bins hold episodes of two or more seeds of both to compare the curves."
             if total < 5
-            else "**The two agree within their confidence intervals**: the same dynamics give "
-            "the same learning, whether Gymnasium or JAX steps them."
-            if agree
-            else "**The two do not agree within their confidence intervals** at this scale: "
-            "see `learning_curves.png` for where they part."
+            else "**The port agrees with Gymnasium within the confidence intervals**: the same "
+            "dynamics give the same learning, whether Gymnasium or JAX steps them."
+            if verdicts["jax"]
+            else "**The port does not agree with Gymnasium within the confidence intervals** at "
+            "this scale: see `learning_curves.png` for where they part."
         ),
     ]
+    if total >= 5 and not verdicts["jax"]:
+        closing = [LABELS[arm] for arm in VARIANTS if verdicts[arm]]
+        lines += [
+            "",
+            f"Of the variants, {' and '.join(closing)} agree{'s' if len(closing) == 1 else ''} "
+            "with Gymnasium."
+            if closing
+            else "Neither variant agrees with Gymnasium either.",
+        ]
     if scale == "tiny":
         lines += ["", "Tiny scale checks the pipeline; it is too short to learn anything."]
     return "\n".join(lines) + "\n"
