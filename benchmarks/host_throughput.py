@@ -67,6 +67,7 @@ def rate(config: DQNConfig, env: str, seeds: list[int], vectorization: str = "sy
 def sb3_rate(env: str, steps: int) -> float:
     import gymnasium
     from stable_baselines3 import DQN
+    from stable_baselines3.common.logger import Logger
 
     model = DQN(
         "MlpPolicy",
@@ -81,6 +82,8 @@ def sb3_rate(env: str, steps: int) -> float:
         policy_kwargs={"net_arch": [64]},
         device="cpu",
     )
+    # A logger of our own: SB3's default makes an SB3-<date> folder in the temp dir per run.
+    model.set_logger(Logger(folder=None, output_formats=[]))
     model.learn(steps // 2)
     start = time.perf_counter()
     model.learn(steps // 2, reset_num_timesteps=False)

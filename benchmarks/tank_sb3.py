@@ -55,6 +55,7 @@ def train_and_score(job: tuple[int, int, int]) -> dict:
     import gymnasium
     import torch
     from stable_baselines3 import DQN
+    from stable_baselines3.common.logger import Logger
 
     import jaxdqn  # noqa: F401  (registers jaxdqn/Tank-v0)
 
@@ -68,6 +69,8 @@ def train_and_score(job: tuple[int, int, int]) -> dict:
         device="cpu",
         verbose=0,
     )
+    # A logger of our own: SB3's default makes an SB3-<date> folder in the temp dir per run.
+    model.set_logger(Logger(folder=None, output_formats=[]))
     model.learn(total_timesteps=steps)
     seconds = time.perf_counter() - start
     plain = gymnasium.make("jaxdqn/Tank-v0")
