@@ -86,6 +86,9 @@ def test_tiny_acrobot_both_ways_writes_every_file(tmp_path):
     assert "## Finding" in summary
     for arm in ("jax", *VARIANTS):
         assert f"| {LABELS[arm]} |" in summary
+    # Disjoint seed sets of one environment: every pair of five port sets, and of two Gymnasium.
+    assert "| port against port (5 sets) | 10 |" in summary
+    assert "| Gymnasium against Gymnasium (2 sets) | 1 |" in summary
 
 
 def test_open_setting_keeps_the_soft_update_at_every_learning_step():

@@ -11,7 +11,9 @@ with Gymnasium's threshold for Acrobot, −100).
 Two more arms of the port test what could part the curves (``VARIANTS``): the port in
 float64 (JAX's x64 mode, as Gymnasium integrates; x64 also makes JAX's random draws float64,
 so that arm's random streams differ from the float32 port's), and the port reset from the
-initial states Gymnasium draws for the same seed (``shared_resets``), one run per seed."""
+initial states Gymnasium draws for the same seed (``shared_resets``), one run per seed. And
+more disjoint seed sets of the port and of Gymnasium count how many step bins part two samples
+of one environment: the yardstick for how many should part two environments."""
 
 from __future__ import annotations
 
@@ -50,6 +52,10 @@ LABELS = {
     "jax_float64": "port in float64",
     "jax_gymnasium_resets": "port, Gymnasium's initial states",
 }
+#: More disjoint sets of seeds for the port and for Gymnasium: how many step bins part two
+#: samples of one environment tells how many to expect between the two environments.
+EXTRA_PORT_SETS = 4
+EXTRA_GYMNASIUM_SETS = 1
 #: Rows of a seed's table of initial states per environment step of the budget: an Acrobot
 #: episode lasts more than 40 steps (a run that outgrows the table is refused, not clamped).
 STEPS_PER_TABLE_ROW = 40
@@ -75,6 +81,8 @@ def curve_differences(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
     """Train every arm on the same seeds, compare each port arm with Gymnasium, draw, summarize.
 
+    Seeds ``0 .. seeds-1`` make every arm; ``EXTRA_PORT_SETS`` and ``EXTRA_GYMNASIUM_SETS``
+    more sets of as many seeds give the same-environment counts.
     Writes ``per_seed.csv``; ``learning_curves.png`` (Gymnasium's and the port's curves with
     their 95% intervals, and every port arm's difference from Gymnasium with its interval);
     ``episodes_to_solve.png``; ``summary.md``.
@@ -88,22 +96,60 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
         "jax_float64", lambda: _train_x64(config, seeds, progress)
     )
     results["jax_gymnasium_resets"] = _train_from_gymnasium_states(out, config, seeds, progress)
+    same_env = _same_env_counts(out, config, seeds, progress, results)
     readings = {arm: _readings(result) for arm, result in results.items()}
     _write_per_seed(out, results, readings)
     grid = {arm: plots.returns_on_grid(r, num_points=GRID_POINTS) for arm, r in results.items()}
     compared = {}
     for arm in ("jax", *VARIANTS):
         difference = curve_differences(grid["gymnasium"][1], grid[arm][1])
-        defined = np.isfinite(difference[:, 1])
-        excludes_zero = defined & ((difference[:, 1] > 0) | (difference[:, 2] < 0))
-        compared[arm] = (difference, excludes_zero, defined)
+        compared[arm] = (difference, _excludes_zero(difference), np.isfinite(difference[:, 1]))
     _draw_learning_curves(out, grid, compared, seeds)
     fig, axes = plots.figure(6.4, 3.6)
     bars = {LABELS[arm]: readings[arm][:, 0] for arm in ("gymnasium", "jax")}
     ylabel = f"episodes until the mean of {WINDOW} ≥ {SOLVED:g}"
     plot_seed_bars(axes[0, 0], results["jax"].seeds, bars, ylabel=ylabel)
     out.save_figure(fig, "episodes_to_solve.png")
-    out.write_text("summary.md", _summary(config, scale, seeds, results, readings, compared))
+    summary = _summary(config, scale, seeds, results, readings, compared, same_env)
+    out.write_text("summary.md", summary)
+
+
+def _excludes_zero(difference: np.ndarray) -> np.ndarray:
+    """``[P]`` bool: the bins whose 95% interval of the difference excludes 0."""
+    return np.isfinite(difference[:, 1]) & ((difference[:, 1] > 0) | (difference[:, 2] < 0))
+
+
+def _same_env_counts(out: Outputs, config, seeds: int, progress: bool, results: dict) -> dict:
+    """Step bins excluding 0 between disjoint seed sets, each pair of sets of one kind:
+    ``{"port": [...], "gymnasium": [...], "across": [...]}`` (``across``: every Gymnasium set
+    against every port set)."""
+
+    def more(arm: str, sets: int):
+        extra = list(range(seeds, seeds * (1 + sets)))
+        return out.train_run(
+            f"{arm}_more_seeds",
+            lambda: jaxdqn.train(config, ARMS[arm], extra, progress=progress),
+        )
+
+    def split(first, extra, sets: int) -> list[np.ndarray]:
+        rest = plots.returns_on_grid(extra, num_points=GRID_POINTS)[1]
+        first = plots.returns_on_grid(first, num_points=GRID_POINTS)[1]
+        return [first] + [rest[k * seeds : (k + 1) * seeds] for k in range(sets)]
+
+    port = split(results["jax"], more("jax", EXTRA_PORT_SETS), EXTRA_PORT_SETS)
+    gym = split(results["gymnasium"], more("gymnasium", EXTRA_GYMNASIUM_SETS), EXTRA_GYMNASIUM_SETS)
+
+    def apart(a: np.ndarray, b: np.ndarray) -> int:
+        return int(_excludes_zero(curve_differences(a, b)).sum())
+
+    def pairs(sets: list) -> list[int]:
+        return [apart(a, b) for i, a in enumerate(sets) for b in sets[i + 1 :]]
+
+    return {
+        "port": pairs(port),
+        "gymnasium": pairs(gym),
+        "across": [apart(g, p) for g in gym for p in port],
+    }
 
 
 def _train_x64(config, seeds: int, progress: bool):
@@ -216,13 +262,17 @@ def _draw_learning_curves(out: Outputs, grid: dict, compared: dict, seeds: int) 
     out.save_figure(fig, "learning_curves.png")
 
 
-def agrees(final_diff: tuple, count: int, total: int) -> bool:
-    """Whether an arm agrees with Gymnasium: the final-score interval holds 0 and at most a
-    tenth of the step bins (at least 1) exclude 0."""
-    return final_diff[1] <= 0.0 <= final_diff[2] and count <= max(1, round(0.1 * total))
+def agrees(final_diff: tuple, count: int, limit: int) -> bool:
+    """Whether an arm agrees with Gymnasium: the final-score interval holds 0 and at most
+    ``limit`` step bins exclude 0."""
+    return final_diff[1] <= 0.0 <= final_diff[2] and count <= limit
 
 
-def _summary(config, scale, seeds, results, readings, compared) -> str:
+def _counts(values: list[int]) -> str:
+    return ", ".join(str(v) for v in sorted(values)) + f" (median {np.median(values):g})"
+
+
+def _summary(config, scale, seeds, results, readings, compared, same_env) -> str:
     final = {arm: final_returns(r) for arm, r in results.items()}
     summaries = {arm: stats.summarize(v) for arm, v in final.items()}
     lines = [
@@ -252,42 +302,46 @@ def _summary(config, scale, seeds, results, readings, compared) -> str:
         "| agrees |",
         "|---|---|---|---|",
     ]
+    total = int(compared["jax"][2].sum())
+    limit = max(same_env["port"] + same_env["gymnasium"])
     verdicts = {}
-    for arm, (_, excludes_zero, defined) in compared.items():
+    for arm, (_, excludes_zero, _) in compared.items():
         diff = mean_difference_ci(final["gymnasium"], final[arm])
-        count, total = int(excludes_zero.sum()), int(defined.sum())
-        verdicts[arm] = total >= 5 and agrees(diff, count, total)
+        count = int(excludes_zero.sum())
+        verdicts[arm] = total >= 5 and agrees(diff, count, limit)
         verdict = "–" if total < 5 else "yes" if verdicts[arm] else "no"
         lines.append(
             f"| {LABELS[arm]} | {diff[0]:+.1f} [{diff[1]:+.1f}, {diff[2]:+.1f}] "
             f"| {count} of {total} | {verdict} |"
         )
-    total = int(compared["jax"][2].sum())
     lines += [
         "",
-        f"About {0.05 * total:.0f} of {total} bins exclude 0 by chance alone when two arms are "
-        "the same; an arm agrees when its final-score interval holds 0 and at most "
-        f"{max(1, round(0.1 * total))} bins exclude 0.",
+        f"Two samples of one environment, {seeds} disjoint seeds each, part on this many of the "
+        f"{total} bins (every pair of sets; about {0.05 * total:.0f} would if the bins were "
+        "independent, but they share seeds):",
+        "",
+        "| samples | pairs | bins excluding 0, each pair |",
+        "|---|---|---|",
+        f"| port against port ({1 + EXTRA_PORT_SETS} sets) | {len(same_env['port'])} "
+        f"| {_counts(same_env['port'])} |",
+        f"| Gymnasium against Gymnasium ({1 + EXTRA_GYMNASIUM_SETS} sets) "
+        f"| {len(same_env['gymnasium'])} | {_counts(same_env['gymnasium'])} |",
+        f"| Gymnasium against port (every set of each) | {len(same_env['across'])} "
+        f"| {_counts(same_env['across'])} |",
+        "",
+        "An arm agrees with Gymnasium when its final-score interval holds 0 and it parts from "
+        f"Gymnasium on at most {limit} bins, the most that two samples of one environment did.",
         "",
         (
             "Too few step bins hold episodes of two or more seeds of both to compare the curves."
             if total < 5
-            else "**The port agrees with Gymnasium within the confidence intervals**: the same "
-            "dynamics give the same learning, whether Gymnasium or JAX steps them."
+            else "**The port agrees with Gymnasium**: it parts from Gymnasium no more than two "
+            "samples of one environment part from each other."
             if verdicts["jax"]
-            else "**The port does not agree with Gymnasium within the confidence intervals** at "
-            "this scale: see `learning_curves.png` for where they part."
+            else "**The port does not agree with Gymnasium**: it parts from Gymnasium on more "
+            "bins than two samples of one environment do; see `learning_curves.png`."
         ),
     ]
-    if total >= 5 and not verdicts["jax"]:
-        closing = [LABELS[arm] for arm in VARIANTS if verdicts[arm]]
-        lines += [
-            "",
-            f"Of the variants, {' and '.join(closing)} agree{'s' if len(closing) == 1 else ''} "
-            "with Gymnasium."
-            if closing
-            else "Neither variant agrees with Gymnasium either.",
-        ]
     if scale == "tiny":
         lines += ["", "Tiny scale checks the pipeline; it is too short to learn anything."]
     return "\n".join(lines) + "\n"
