@@ -120,9 +120,9 @@ def _excludes_zero(difference: np.ndarray) -> np.ndarray:
 
 
 def _same_env_counts(out: Outputs, config, seeds: int, progress: bool, results: dict) -> dict:
-    """Step bins excluding 0 between disjoint seed sets, each pair of sets of one kind:
-    ``{"port": [...], "gymnasium": [...], "across": [...]}`` (``across``: every Gymnasium set
-    against every port set)."""
+    """Step bins excluding 0 between disjoint seed sets: ``port`` and ``gymnasium`` (every
+    pair of sets of one kind), ``across`` (per Gymnasium set, against every port set) and
+    ``pooled`` (every Gymnasium seed against every port seed: bins, final-score difference)."""
 
     def more(arm: str, sets: int):
         extra = list(range(seeds, seeds * (1 + sets)))
@@ -131,13 +131,13 @@ def _same_env_counts(out: Outputs, config, seeds: int, progress: bool, results: 
             lambda: jaxdqn.train(config, ARMS[arm], extra, progress=progress),
         )
 
-    def split(first, extra, sets: int) -> list[np.ndarray]:
-        rest = plots.returns_on_grid(extra, num_points=GRID_POINTS)[1]
-        first = plots.returns_on_grid(first, num_points=GRID_POINTS)[1]
-        return [first] + [rest[k * seeds : (k + 1) * seeds] for k in range(sets)]
+    def split(runs: list) -> list[np.ndarray]:
+        curves = np.concatenate([plots.returns_on_grid(r, num_points=GRID_POINTS)[1] for r in runs])
+        return [curves[k : k + seeds] for k in range(0, len(curves), seeds)]
 
-    port = split(results["jax"], more("jax", EXTRA_PORT_SETS), EXTRA_PORT_SETS)
-    gym = split(results["gymnasium"], more("gymnasium", EXTRA_GYMNASIUM_SETS), EXTRA_GYMNASIUM_SETS)
+    port_runs = [results["jax"], more("jax", EXTRA_PORT_SETS)]
+    gym_runs = [results["gymnasium"], more("gymnasium", EXTRA_GYMNASIUM_SETS)]
+    port, gym = split(port_runs), split(gym_runs)
 
     def apart(a: np.ndarray, b: np.ndarray) -> int:
         return int(_excludes_zero(curve_differences(a, b)).sum())
@@ -145,10 +145,17 @@ def _same_env_counts(out: Outputs, config, seeds: int, progress: bool, results: 
     def pairs(sets: list) -> list[int]:
         return [apart(a, b) for i, a in enumerate(sets) for b in sets[i + 1 :]]
 
+    def finals(runs: list) -> np.ndarray:
+        return np.concatenate([final_returns(r) for r in runs])
+
     return {
         "port": pairs(port),
         "gymnasium": pairs(gym),
-        "across": [apart(g, p) for g in gym for p in port],
+        "across": [[apart(g, p) for p in port] for g in gym],
+        "pooled": (
+            apart(np.concatenate(gym), np.concatenate(port)),
+            mean_difference_ci(finals(gym_runs), finals(port_runs)),
+        ),
     }
 
 
@@ -247,11 +254,10 @@ def _draw_learning_curves(out: Outputs, grid: dict, compared: dict, seeds: int) 
     axes[0, 0].set_title("mean over seeds, 95% bootstrap interval")
     steps = grid["jax"][0]
     ax = axes[0, 1]
-    for color, (arm, (difference, _, _)) in enumerate(compared.items()):
-        ax.plot(steps, difference[:, 0], color=f"C{color + 2}", label=f"Gymnasium − {LABELS[arm]}")
-        ax.fill_between(
-            steps, difference[:, 1], difference[:, 2], color=f"C{color + 2}", alpha=0.15
-        )
+    for arm, (difference, _, _) in compared.items():
+        color = f"C{list(grid).index(arm)}"  # the arm's colour in the left panel
+        ax.plot(steps, difference[:, 0], color=color, label=f"Gymnasium − {LABELS[arm]}")
+        ax.fill_between(steps, difference[:, 1], difference[:, 2], color=color, alpha=0.15)
     ax.axhline(0.0, color="k", lw=0.8)
     ax.set_xlabel("environment steps")
     ax.set_ylabel("difference of mean returns")
@@ -316,9 +322,8 @@ def _summary(config, scale, seeds, results, readings, compared, same_env) -> str
         )
     lines += [
         "",
-        f"Two samples of one environment, {seeds} disjoint seeds each, part on this many of the "
-        f"{total} bins (every pair of sets; about {0.05 * total:.0f} would if the bins were "
-        "independent, but they share seeds):",
+        f"How many of the {total} bins part two samples of {seeds} disjoint seeds each (about "
+        f"{0.05 * total:.0f} would if the bins were independent, but they share seeds):",
         "",
         "| samples | pairs | bins excluding 0, each pair |",
         "|---|---|---|",
@@ -326,8 +331,22 @@ def _summary(config, scale, seeds, results, readings, compared, same_env) -> str
         f"| {_counts(same_env['port'])} |",
         f"| Gymnasium against Gymnasium ({1 + EXTRA_GYMNASIUM_SETS} sets) "
         f"| {len(same_env['gymnasium'])} | {_counts(same_env['gymnasium'])} |",
-        f"| Gymnasium against port (every set of each) | {len(same_env['across'])} "
-        f"| {_counts(same_env['across'])} |",
+    ]
+    for k, counts in enumerate(same_env["across"]):
+        first, last = k * seeds, (k + 1) * seeds - 1
+        lines.append(
+            f"| Gymnasium seeds {first}–{last} against each port set | {len(counts)} "
+            f"| {', '.join(str(c) for c in counts)} |"
+        )
+    pooled_count, pooled_final = same_env["pooled"]
+    pooled_agrees = agrees(pooled_final, pooled_count, limit)
+    gym_seeds = seeds * (1 + EXTRA_GYMNASIUM_SETS)
+    port_seeds = seeds * (1 + EXTRA_PORT_SETS)
+    lines += [
+        "",
+        f"All {gym_seeds} Gymnasium seeds against all {port_seeds} port seeds: {pooled_count} "
+        f"of {total} bins exclude 0; final score {pooled_final[0]:+.1f} "
+        f"[{pooled_final[1]:+.1f}, {pooled_final[2]:+.1f}].",
         "",
         "An arm agrees with Gymnasium when its final-score interval holds 0 and it parts from "
         f"Gymnasium on at most {limit} bins, the most that two samples of one environment did.",
@@ -335,11 +354,18 @@ def _summary(config, scale, seeds, results, readings, compared, same_env) -> str
         (
             "Too few step bins hold episodes of two or more seeds of both to compare the curves."
             if total < 5
-            else "**The port agrees with Gymnasium**: it parts from Gymnasium no more than two "
-            "samples of one environment part from each other."
-            if verdicts["jax"]
-            else "**The port does not agree with Gymnasium**: it parts from Gymnasium on more "
-            "bins than two samples of one environment do; see `learning_curves.png`."
+            else f"**The port agrees with Gymnasium** on all {gym_seeds} and {port_seeds} seeds"
+            + (
+                "."
+                if verdicts["jax"]
+                else f"; on seeds 0–{seeds - 1} alone it parts from Gymnasium on more bins "
+                "than two samples of one environment did (the table gives each Gymnasium seed "
+                "set against each port set)."
+            )
+            if pooled_agrees
+            else "**The port does not agree with Gymnasium**: over every seed it parts from "
+            "Gymnasium on more bins than two samples of one environment do; see "
+            "`learning_curves.png`."
         ),
     ]
     if scale == "tiny":
