@@ -246,14 +246,31 @@ def _draw_epsilon_per_episode(out: Outputs, result) -> None:
     ax.plot(episodes, schedule, color="k", lw=1.2, label="max(0.01, 0.995ⁿ)")
     for s in range(result.num_seeds):
         ends = result.episode_end_steps[s, : result.episode_counts[s]]
-        done = np.searchsorted(np.sort(ends), result.log_steps, side="right")
-        ax.plot(done, result.epsilon[s], ".", ms=2, alpha=0.5, label="logged" if s == 0 else None)
+        # A bin's ε is its mean: place it at the mean episode count over the bin.
+        bin_starts = np.concatenate([[0], result.log_steps[:-1]])
+        done = [
+            np.searchsorted(np.sort(ends), x, side="right") for x in (bin_starts, result.log_steps)
+        ]
+        ax.plot(
+            (done[0] + done[1]) / 2,
+            result.epsilon[s],
+            ".",
+            ms=2,
+            alpha=0.5,
+            label="logged" if s == 0 else None,
+        )
     for value, text in ((683, "report, seed 42"), (REPORT_MEAN, "report, mean")):
         ax.axvline(value, color="0.5", ls="--", lw=0.7)
-        ax.annotate(text, (value, 0.9), rotation=90, fontsize=7, ha="right")
+        ax.annotate(
+            text,
+            (value, 0.6),
+            xycoords=("data", "axes fraction"),
+            rotation=90,
+            fontsize=7,
+            ha="right",
+        )
     ax.set_xlabel("episodes finished")
     ax.set_ylabel("ε")
-    ax.set_yscale("log")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
     ax.set_title(
