@@ -181,14 +181,22 @@ def _train_from_gymnasium_states(out: Outputs, config, seeds: int, progress: boo
                 f"{rows} Gymnasium initial states: lower STEPS_PER_TABLE_ROW"
             )
         runs.append(result)
-    return stacked(runs)
+    return _stacked(runs)
 
 
-_SEED_ROWS = ("seeds", "loss", "q_mean", "epsilon", "eval_episode_returns", "diverged")
-_SEED_ROWS += ("diverged_step",)
+#: The per-seed arrays of a result besides its episodes.
+_SEED_ROWS = (
+    "seeds",
+    "loss",
+    "q_mean",
+    "epsilon",
+    "eval_episode_returns",
+    "diverged",
+    "diverged_step",
+)
 
 
-def stacked(results: list):
+def _stacked(results: list):
     """Single-seed (or any) results of one config as one result, episode padding widened."""
     width = max(r.episode_returns.shape[1] for r in results)
 

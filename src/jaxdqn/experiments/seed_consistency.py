@@ -244,13 +244,11 @@ def _draw_epsilon_per_episode(out: Outputs, result) -> None:
         c.exploration_final_eps, c.exploration_initial_eps * c.epsilon_decay**episodes
     )
     ax.plot(episodes, schedule, color="k", lw=1.2, label="max(0.01, 0.995ⁿ)")
+    # A bin's ε is its mean: place it at the mean episode count over the bin.
+    bin_starts = np.concatenate([[0], result.log_steps[:-1]])
     for s in range(result.num_seeds):
-        ends = result.episode_end_steps[s, : result.episode_counts[s]]
-        # A bin's ε is its mean: place it at the mean episode count over the bin.
-        bin_starts = np.concatenate([[0], result.log_steps[:-1]])
-        done = [
-            np.searchsorted(np.sort(ends), x, side="right") for x in (bin_starts, result.log_steps)
-        ]
+        ends = np.sort(result.episode_end_steps[s, : result.episode_counts[s]])
+        done = [np.searchsorted(ends, x, side="right") for x in (bin_starts, result.log_steps)]
         ax.plot(
             (done[0] + done[1]) / 2,
             result.epsilon[s],

@@ -9,6 +9,7 @@ difference left between the ``acrobot-gym-vs-jax`` arms is who integrates the dy
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import gymnasium
@@ -72,27 +73,37 @@ class AcrobotFromStates(Acrobot):
     def reset_env(self, key: jax.Array, params: StatesParams) -> tuple[jax.Array, CountedState]:
         return self._start(params, jnp.zeros((), jnp.int32))
 
+    def step_env(
+        self, key: jax.Array, state: CountedState, action: jax.Array, params: StatesParams
+    ) -> tuple[jax.Array, CountedState, jax.Array, jax.Array, dict[str, Any]]:
+        obs, stepped, reward, terminated, info = super().step_env(key, state, action, params)
+        return (
+            obs,
+            CountedState(**_fields(stepped), episode=state.episode),
+            reward,
+            terminated,
+            info,
+        )
+
     def step(
         self, key: jax.Array, state: CountedState, action: jax.Array, params: Any = None
     ) -> tuple[jax.Array, CountedState, jax.Array, jax.Array, jax.Array, dict[str, Any]]:
-        """The base step, with the reset taken from the table's next row."""
+        """The base step (its truncation and ``final_observation``), the reset taken from
+        the table's next row instead of its first."""
         params = self.default_params if params is None else params
-        obs_step, stepped, reward, terminated, info = self.step_env(key, state, action, params)
-        stepped = CountedState(**_fields(stepped), episode=state.episode)
-        terminated = jnp.asarray(terminated, bool)
-        truncated = jnp.logical_and(self.is_truncated(stepped, params), ~terminated)
-        done = jnp.logical_or(terminated, truncated)
-        obs_reset, started = self._start(params, state.episode + 1)
-        obs, new_state = jax.tree.map(
-            lambda a, b: jnp.where(done, a, b), (obs_reset, started), (obs_step, stepped)
+        obs, new_state, reward, terminated, truncated, info = super().step(
+            key, state, action, params
         )
-        info = {**info, "final_observation": obs_step}
-        return obs, new_state, jnp.asarray(reward, jnp.float32), terminated, truncated, info
+        started = self._start(params, state.episode + 1)
+        obs, new_state = jax.tree.map(
+            lambda a, b: jnp.where(terminated | truncated, a, b), started, (obs, new_state)
+        )
+        return obs, new_state, reward, terminated, truncated, info
 
 
 def _fields(state: AcrobotState) -> dict[str, jax.Array]:
-    names = ("joint_angle1", "joint_angle2", "velocity_1", "velocity_2", "time")
-    return {name: getattr(state, name) for name in names}
+    """An Acrobot state's fields, to rebuild it as a ``CountedState``."""
+    return {f.name: getattr(state, f.name) for f in dataclasses.fields(AcrobotState)}
 
 
 def environment_for(seed: int, episodes: int) -> tuple[AcrobotFromStates, StatesParams]:
