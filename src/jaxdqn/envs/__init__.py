@@ -9,6 +9,7 @@ from typing import Any
 
 import numpy as np
 
+from jaxdqn import deps
 from jaxdqn.envs.core import Box, Discrete, Environment, EnvParams, EnvState, Space
 
 # id -> (module, class name, constructor keyword arguments fixed by the id)
@@ -23,8 +24,11 @@ _REGISTRY: dict[str, tuple[str, str, dict[str, Any]]] = {
 }
 
 ENV_IDS: tuple[str, ...] = tuple(_REGISTRY)
-#: The ids that need no optional extra (the Brax ones need ``pip install jaxdqn[brax]``).
-CORE_ENV_IDS: tuple[str, ...] = tuple(i for i in ENV_IDS if not i.startswith("Brax"))
+# The extra an id needs (``pip install 'jaxdqn[brax]'``) and the packages that extra brings.
+_EXTRA_OF = {env_id: "brax" for env_id in ENV_IDS if env_id.startswith("Brax")}
+_EXTRA_PACKAGES = {"brax": ("brax", "mujoco", "mujoco-mjx")}
+#: The ids that need no optional extra.
+CORE_ENV_IDS: tuple[str, ...] = tuple(i for i in ENV_IDS if i not in _EXTRA_OF)
 
 
 def make(env_id: str, **overrides: Any) -> tuple[Environment, EnvParams]:
@@ -39,12 +43,16 @@ def make(env_id: str, **overrides: Any) -> tuple[Environment, EnvParams]:
     if env_id not in _REGISTRY:
         raise ValueError(unknown_id_message(env_id))
     module_name, class_name, fixed = _REGISTRY[env_id]
+    extra = _EXTRA_OF.get(env_id)
+    if extra is not None:
+        deps.require_extra(extra, env_id)
     try:
         module = importlib.import_module(module_name)
-    except ModuleNotFoundError as error:
-        if error.name and error.name.split(".")[0] == "brax":
-            raise ValueError(f"{env_id} needs Brax: pip install 'jaxdqn[brax]'") from error
-        raise
+    except ImportError as error:
+        if extra is None:
+            raise
+        message = deps.describe_failure(extra, _EXTRA_PACKAGES[extra], env_id, error)
+        raise deps.DependencyError(message) from error
     cls = getattr(module, class_name)
     ctor_names = [
         name
@@ -54,11 +62,7 @@ def make(env_id: str, **overrides: Any) -> tuple[Environment, EnvParams]:
         and name not in fixed
     ]
     ctor_kwargs = {k: v for k, v in overrides.items() if k in ctor_names}
-    try:
-        env = cls(**fixed, **ctor_kwargs)
-    except (TypeError, AttributeError) as error:
-        shown = ", ".join(f"{k}={v!r}" for k, v in ctor_kwargs.items())
-        raise ValueError(f"{env_id}: constructor option(s) {shown} refused ({error})") from None
+    env = _construct(env_id, cls, fixed, ctor_kwargs, extra)
     params = env.default_params
     param_names = [f.name for f in dataclasses.fields(params)]
     param_kwargs = {k: v for k, v in overrides.items() if k not in ctor_kwargs}
@@ -76,6 +80,34 @@ def make(env_id: str, **overrides: Any) -> tuple[Environment, EnvParams]:
     env.check_params(params)
     env.make_spec = MakeSpec(env_id, ctor_kwargs)
     return env, params
+
+
+def _construct(
+    env_id: str, cls: type, fixed: dict[str, Any], options: dict[str, Any], extra: str | None
+) -> Environment:
+    """``cls(**fixed, **options)``; an error is blamed on the options only when some were given
+    and it was not raised inside an optional dependency (a broken brax or mujoco)."""
+    try:
+        return cls(**fixed, **options)
+    except Exception as error:
+        if extra is not None and _raised_inside(error, _EXTRA_PACKAGES[extra]):
+            message = deps.describe_failure(extra, _EXTRA_PACKAGES[extra], env_id, error)
+            raise deps.DependencyError(message) from error
+        if options and isinstance(error, TypeError):
+            shown = ", ".join(f"{k}={v!r}" for k, v in options.items())
+            raise ValueError(f"{env_id}: constructor option(s) {shown} refused ({error})") from None
+        raise
+
+
+def _raised_inside(error: BaseException, packages: tuple[str, ...]) -> bool:
+    """Whether the innermost frame of ``error``'s traceback is in one of ``packages``."""
+    roots = {p.replace("-", "_").split("_")[0] for p in packages}  # mujoco-mjx is mujoco.mjx
+    tb = error.__traceback__
+    module = ""
+    while tb is not None:
+        module = tb.tb_frame.f_globals.get("__name__", "")
+        tb = tb.tb_next
+    return module.split(".")[0] in roots
 
 
 def unknown_id_message(env_id: Any) -> str:

@@ -22,6 +22,8 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AsyncVectorEnv, AutoresetMode, SyncVectorEnv
 
+from jaxdqn import deps
+
 PREFIX = "gymnasium:"
 Vectorization = Literal["sync", "async"]
 # "sync": no worker processes, and it runs environments registered only in the calling
@@ -118,8 +120,13 @@ def inspect_env(env: Any) -> HostEnv:
     name, kwargs = parse_spec(env)
     try:
         probe = gymnasium.make(name, **kwargs)
-    except gymnasium.error.Error as error:
-        raise ValueError(f"gymnasium.make({name!r}) failed: {error}") from error
+    except gymnasium.error.DependencyNotInstalled as error:
+        raise deps.DependencyError(_missing_dependency(name, error)) from error
+    except Exception as error:  # an unknown id or keyword, a module that does not import, ...
+        shown = "".join(f", {k}={v!r}" for k, v in kwargs.items())
+        raise ValueError(
+            f"gymnasium.make({name!r}{shown}) failed: {type(error).__name__}: {error}"
+        ) from error
     try:
         action_space, obs_space = probe.action_space, probe.observation_space
         limit = probe.spec.max_episode_steps if probe.spec is not None else None
@@ -145,6 +152,17 @@ def inspect_env(env: Any) -> HostEnv:
         action_start=int(action_space.start),
         time_limit=int(limit) if limit else None,
     )
+
+
+def _missing_dependency(name: str, error: BaseException) -> str:
+    """Names the package and the extra that brings it (Box2D: ``jaxdqn[box2d]``)."""
+    text = f"gymnasium.make({name!r}) needs a package that is missing or broken: {error}"
+    if "box2d" in str(error).lower():
+        found = deps.problems("box2d")
+        version = deps.installed_version("box2d")
+        text += f" (installed: box2d {version or 'none'}{'; ' if found else ''}{'; '.join(found)})"
+        text += "; pip install 'jaxdqn[box2d]'"
+    return text
 
 
 def reset_seed(*parts: int) -> int:
