@@ -121,7 +121,10 @@ def test_torso_keeps_leading_batch_axes():
     params = NET.init(jax.random.key(4), obs)
     q = NET.apply(params, obs)
     assert q.shape == (2, 3, NET.num_actions)
-    np.testing.assert_array_equal(q[1], NET.apply(params, obs[1]))
+    # Not bit for bit: XLA may tile a [6, ...] matmul differently from a [3, ...] one (one
+    # element differed by 7e-9 on an AVX2 CPU). The promises that are bitwise (a seed alone or
+    # in any group) hold because training always runs the same shapes per seed.
+    np.testing.assert_allclose(q[1], NET.apply(params, obs[1]), rtol=1e-6, atol=1e-6)
 
 
 # --------------------------------------------------------------------------------------------
