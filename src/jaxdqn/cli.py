@@ -355,8 +355,11 @@ def _train(args: argparse.Namespace) -> int:
         print(f"jaxdqn: interrupted; {kept}", file=sys.stderr)
         return 130
     except (ValueError, MemoryError) as error:
-        if writer and not (output.work / "checkpoint" / "latest.json").exists():
-            remove_owned(output.work)  # nothing trained yet: leave no directory behind
+        # Nothing trained yet: leave no directory behind. A resume leaves the run it was
+        # given as it found it, to be resumed once the problem is fixed.
+        fresh = writer and not output.resume
+        if fresh and not (output.work / "checkpoint" / "latest.json").exists():
+            remove_owned(output.work)
         print(f"jaxdqn: {error}", file=sys.stderr)
         return 2
     finally:

@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import errno
 import fcntl
 import json
 import os
 import shutil
+import stat
 import tempfile
 from collections.abc import Iterable, Iterator
 from pathlib import Path
@@ -91,7 +93,7 @@ def foreign_entries(directory: Path) -> list[str]:
             continue
         for name in [*files, *(d for d in dirs if os.path.islink(os.path.join(root, d)))]:
             rel = prefix + name
-            if rel in owned or (not prefix and name in _BOOKKEEPING):
+            if rel in owned or (not prefix and _is_bookkeeping(directory, name)):
                 continue
             if name.startswith(".") and name.endswith(".tmp"):
                 continue  # an atomic write that a kill interrupted
@@ -102,23 +104,67 @@ def foreign_entries(directory: Path) -> list[str]:
 
 def remove_owned(directory: Path) -> list[str]:
     """Delete what jaxdqn wrote in ``directory`` and then the empty folders (the directory
-    too, once empty). Returns the paths left, which jaxdqn did not write."""
+    too, once empty). Returns the paths left, which jaxdqn did not write.
+
+    Every path is reached folder by folder without following a link (``dir_fd`` and
+    ``O_NOFOLLOW``): a listed ``sub/file`` whose ``sub`` is a link to a folder elsewhere is
+    left alone, so a crafted ``.jaxdqn-files`` cannot delete anything outside ``directory``.
+    """
     left = foreign_entries(directory)
     owned = owned_paths(directory)
     for name in sorted(owned, reverse=True):
-        path = directory / name.rstrip("/")
-        if name.endswith("/") and path.is_dir() and not path.is_symlink():
-            shutil.rmtree(path)
-        elif path.is_file() or path.is_symlink():
-            path.unlink()
+        _remove_inside(directory, name.rstrip("/"), subtree=name.endswith("/"))
     for name in (OWNED_LIST, LOCK_NAME):
-        with contextlib.suppress(FileNotFoundError):
-            (directory / name).unlink()
-    folders = {directory / p for n in owned for p in Path(n).parents}
+        _remove_inside(directory, name, subtree=False)
+    folders = {p for n in owned for p in Path(n).parents if p != Path(".")}
     for folder in sorted(folders, key=lambda p: -len(p.parts)):
-        with contextlib.suppress(OSError):
-            folder.rmdir()  # only once empty: a folder that still holds other files stays
+        _remove_inside(directory, folder.as_posix(), subtree=False, folder=True)
+    with contextlib.suppress(OSError):
+        directory.rmdir()  # only once empty: a folder that still holds other files stays
     return left
+
+
+def _remove_inside(directory: Path, name: str, *, subtree: bool, folder: bool = False) -> None:
+    """Remove ``directory/name`` without following a link on the way: a file or link is
+    unlinked, a real folder removed whole if ``subtree``, or if empty if ``folder``."""
+    parent = _open_parent(directory, name)
+    if parent is None:
+        return
+    leaf = Path(name).name
+    try:
+        try:
+            mode = os.stat(leaf, dir_fd=parent, follow_symlinks=False).st_mode
+        except FileNotFoundError:
+            return
+        if stat.S_ISDIR(mode):
+            if subtree:
+                shutil.rmtree(leaf, dir_fd=parent)  # fd-based: does not follow links inside
+            elif folder:
+                with contextlib.suppress(OSError):
+                    os.rmdir(leaf, dir_fd=parent)  # only once empty
+        elif not folder:
+            os.unlink(leaf, dir_fd=parent)
+    finally:
+        os.close(parent)
+
+
+def _open_parent(directory: Path, name: str) -> int | None:
+    """A descriptor of the folder that holds ``directory/name``, opened one component at a
+    time with ``O_NOFOLLOW``; None if a component is missing, a file or a link."""
+    flags = os.O_RDONLY | os.O_DIRECTORY | os.O_CLOEXEC
+    try:
+        fd = os.open(directory, flags)  # the directory itself may be a link the user chose
+    except OSError:
+        return None
+    for part in Path(name).parts[:-1]:
+        try:
+            child = os.open(part, flags | os.O_NOFOLLOW, dir_fd=fd)
+        except OSError:
+            os.close(fd)
+            return None
+        os.close(fd)
+        fd = child
+    return fd
 
 
 def atomic_write(path: str | os.PathLike, data: bytes) -> None:
@@ -177,16 +223,33 @@ class DirectoryLock:
         self.fd: int | None = None
 
     def acquire(self) -> None:
-        fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            holder = os.read(fd, 64).decode(errors="replace").strip() or "unknown"
-            os.close(fd)
-            raise OutputError(
-                f"{self.path.parent} is being written by another jaxdqn process (PID {holder}); "
-                "wait for it or choose another directory"
-            ) from None
+        """Lock the file, refusing a link in its place (``O_NOFOLLOW``): a planted
+        ``.jaxdqn.lock`` link to a user's file is never opened for writing. A lock taken on a
+        file that its holder unlinked meanwhile is dropped and taken again on the new file."""
+        while True:
+            try:
+                fd = os.open(
+                    self.path, os.O_RDWR | os.O_CREAT | os.O_NOFOLLOW | os.O_CLOEXEC, 0o666
+                )
+            except OSError as error:
+                if error.errno == errno.ELOOP:
+                    raise OutputError(
+                        f"{self.path}: is a symbolic link, which jaxdqn does not follow; "
+                        "remove it or choose another directory"
+                    ) from None
+                raise
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                holder = os.read(fd, 64).decode(errors="replace").strip() or "unknown"
+                os.close(fd)
+                raise OutputError(
+                    f"{self.path.parent} is being written by another jaxdqn process (PID "
+                    f"{holder}); wait for it or choose another directory"
+                ) from None
+            if _same_file(fd, self.path):
+                break
+            os.close(fd)  # the holder released and unlinked it between our open and flock
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()}\n".encode())
         self.fd = fd
@@ -194,10 +257,22 @@ class DirectoryLock:
     def release(self) -> None:
         if self.fd is None:
             return
-        with contextlib.suppress(FileNotFoundError):
-            os.unlink(self.path)
+        # Unlink while still holding the lock: a process that opened this file meanwhile
+        # finds, once it gets the lock, that the path no longer names it, and retries.
+        if _same_file(self.fd, self.path):
+            with contextlib.suppress(FileNotFoundError):
+                os.unlink(self.path)
         os.close(self.fd)
         self.fd = None
+
+
+def _same_file(fd: int, path: Path) -> bool:
+    try:
+        named = os.lstat(path)
+    except FileNotFoundError:
+        return False
+    held = os.fstat(fd)
+    return (named.st_dev, named.st_ino) == (held.st_dev, held.st_ino)
 
 
 # --------------------------------------------------------------------------------------------
@@ -326,8 +401,19 @@ def _content(directory: Path) -> list[str] | None:
     """The entries of ``directory`` other than jaxdqn's bookkeeping; None if there are none."""
     if not directory.is_dir():
         return None
-    names = sorted(n for n in os.listdir(directory) if n not in _BOOKKEEPING)
+    names = sorted(n for n in os.listdir(directory) if not _is_bookkeeping(directory, n))
     return names or None
+
+
+def _is_bookkeeping(directory: Path, name: str) -> bool:
+    """``.jaxdqn-files`` or ``.jaxdqn.lock`` as jaxdqn writes them: a regular file, not a link
+    (a planted link under that name is somebody else's entry)."""
+    if name not in _BOOKKEEPING:
+        return False
+    try:
+        return stat.S_ISREG(os.lstat(directory / name).st_mode)
+    except FileNotFoundError:
+        return False
 
 
 def _listing(names: list[str], limit: int = 5) -> str:
