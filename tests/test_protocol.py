@@ -249,10 +249,11 @@ def _row(tree, i: int):
     return jax.tree.map(lambda x: x[i], tree)
 
 
-# Float leaves that are not bitwise equal, and why. XLA on CPU evaluates sin/cos with a
-# vectorized polynomial on a batch and may contract multiply-adds when it fuses a jitted
-# step, so a float32 result can move by a few ulp between a batched jitted step and scalar
-# operations run one by one. Everything else (bools, ints, the other envs) stays bitwise.
+# A jitted, batched step against the same step unjitted, one env at a time: not a promise of
+# bit-identity (that is made only between runs of the same compiled shapes). XLA on CPU
+# evaluates sin/cos with a vectorized polynomial on a batch and contracts multiply-adds when it
+# fuses, and how depends on the CPU (AVX2 or AVX-512), so float leaves compare to 1e-6 (a few
+# ulp); the envs below move further, for the reason given. Bools and ints stay bitwise.
 FLOAT_ROUNDING = {
     "Acrobot-v1": "RK4 through sin/cos: float32 leaves differ by up to ~13 ulp",
     "CartPole-v1": "sin/cos of the pole angle: float32 leaves differ by 1 ulp",
@@ -275,8 +276,9 @@ def test_jit_vmap_step_equals_unjitted_single_steps(case: Case):
             got, expected = np.asarray(got), np.asarray(expected)
             where = f"{case.name}: env {i}, leaf {jax.tree_util.keystr(path)}"
             assert got.dtype == expected.dtype and got.shape == expected.shape, where
-            if case.name in FLOAT_ROUNDING and np.issubdtype(got.dtype, np.floating):
-                np.testing.assert_allclose(got, expected, rtol=1e-5, atol=1e-6, err_msg=where)
+            if np.issubdtype(got.dtype, np.floating):
+                rtol = 1e-5 if case.name in FLOAT_ROUNDING else 1e-6
+                np.testing.assert_allclose(got, expected, rtol=rtol, atol=1e-6, err_msg=where)
             else:
                 assert np.array_equal(got, expected, equal_nan=True), f"{where}: not bitwise"
 
