@@ -16,6 +16,7 @@ from jaxdqn.envs import ENV_IDS, make
 from jaxdqn.envs.gym_adapter import GymnasiumEnv, JaxVectorEnv, register_gymnasium_envs
 from jaxdqn.process import configure
 from jaxdqn.results import TrainResult
+from jaxdqn.trainer import Hyper, make_train
 
 __version__ = "0.1.0"
 
@@ -26,6 +27,7 @@ __all__ = [
     "SWEEPABLE_FIELDS",
     "DQNConfig",
     "GymnasiumEnv",
+    "Hyper",
     "JaxVectorEnv",
     "QLearningConfig",
     "TabularResult",
@@ -37,6 +39,7 @@ __all__ = [
     "evaluate",
     "greedy_success",
     "make",
+    "make_train",
     "policy",
     "q_values",
     "seed_params",
