@@ -93,7 +93,7 @@ def _construct(
         if extra is not None and _raised_inside(error, _EXTRA_PACKAGES[extra]):
             message = deps.describe_failure(extra, _EXTRA_PACKAGES[extra], env_id, error)
             raise deps.DependencyError(message) from error
-        if options and isinstance(error, TypeError):
+        if options and isinstance(error, TypeError | AttributeError):  # e.g. layout=5
             shown = ", ".join(f"{k}={v!r}" for k, v in options.items())
             raise ValueError(f"{env_id}: constructor option(s) {shown} refused ({error})") from None
         raise
