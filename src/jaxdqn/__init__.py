@@ -14,6 +14,7 @@ from jaxdqn.config import SWEEPABLE_FIELDS, DQNConfig
 from jaxdqn.devices import configure_cpu_devices, device_status
 from jaxdqn.envs import ENV_IDS, make
 from jaxdqn.envs.gym_adapter import GymnasiumEnv, JaxVectorEnv, register_gymnasium_envs
+from jaxdqn.options import RunOptions
 from jaxdqn.process import configure
 from jaxdqn.results import TrainResult
 from jaxdqn.trainer import Hyper, make_train
@@ -30,6 +31,7 @@ __all__ = [
     "Hyper",
     "JaxVectorEnv",
     "QLearningConfig",
+    "RunOptions",
     "TabularResult",
     "TrainResult",
     "__version__",

@@ -1,1 +1,127 @@
-"""Drivers: where the environment steps (``device``: pure JAX, jitted; ``host``: Gymnasium)."""
+"""Drivers: where the environment steps (``device``: pure JAX, jitted; ``host``: Gymnasium).
+
+``target_for(env)`` is the one place that chooses: it resolves what a caller passed as an
+environment into a ``DeviceTarget`` or a ``HostTarget``, and each knows how to train on it,
+evaluate on it, and compute Q-values and the network for it.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import Any
+
+import numpy as np
+
+from jaxdqn.config import DQNConfig
+from jaxdqn.envs import record as env_record
+from jaxdqn.envs.gymnasium_host import HostEnv, inspect_env, is_gymnasium_spec
+from jaxdqn.inputs import resolve_env
+from jaxdqn.options import RunOptions
+from jaxdqn.results import TrainResult
+
+
+@dataclasses.dataclass(frozen=True)
+class DeviceTarget:
+    """A pure-JAX environment: stepped inside the jitted run (``device.DeviceDriver``)."""
+
+    env_id: str
+    environment: Any
+    env_params: Any
+
+    def train(
+        self,
+        config: DQNConfig,
+        seeds: np.ndarray,
+        hyper: dict[str, np.ndarray] | None,
+        options: RunOptions,
+    ) -> TrainResult:
+        from jaxdqn.drivers import device, loop
+
+        record, params_state = env_record.describe(self.env_id, self.environment, self.env_params)
+        driver = device.DeviceDriver(
+            config,
+            self.env_id,
+            self.environment,
+            self.env_params,
+            seeds,
+            hyper,
+            options,
+            env_identity=env_record.identity(record, params_state),
+        )
+        result = loop.run(driver, self.env_id, seeds, options)
+        return dataclasses.replace(
+            result,
+            env=record,
+            env_params=params_state,
+            env_object=(self.environment, self.env_params),
+        )
+
+    def evaluate(self, result, episodes: int, seed_offset: int, epsilon: float) -> np.ndarray:
+        from jaxdqn.drivers import device
+
+        try:
+            return device.evaluate_device(
+                result, self.environment, self.env_params, episodes, seed_offset, epsilon
+            )
+        except ValueError as error:
+            raise ValueError(f"{self.env_id}: {error}") from error
+
+    def q_values(self, result, obs: Any) -> np.ndarray:
+        from jaxdqn.drivers import device
+
+        return device.q_values_device(result, obs, self.environment, self.env_params)
+
+    def network(self, config: DQNConfig):
+        from jaxdqn.learner import make_plan
+
+        return make_plan(config, self.environment, self.env_params).network
+
+
+@dataclasses.dataclass(frozen=True)
+class HostTarget:
+    """A Gymnasium environment: stepped on the host (``host.HostDriver``)."""
+
+    spec: Any
+    host_env: HostEnv
+
+    @property
+    def env_id(self) -> str:
+        return self.host_env.env_id
+
+    def train(
+        self,
+        config: DQNConfig,
+        seeds: np.ndarray,
+        hyper: dict[str, np.ndarray] | None,
+        options: RunOptions,
+    ) -> TrainResult:
+        from jaxdqn.drivers import host, loop
+
+        driver = host.HostDriver(config, self.host_env, seeds, hyper, options)
+        result = loop.run(driver, self.host_env.env_id, seeds, options)
+        record = env_record.describe_gymnasium(self.host_env.name, self.host_env.kwargs)
+        return dataclasses.replace(result, env=record, env_object=self.spec)
+
+    def evaluate(self, result, episodes: int, seed_offset: int, epsilon: float) -> np.ndarray:
+        from jaxdqn.drivers import host
+
+        return host.evaluate_host(
+            result, self.host_env, episodes, seed_offset=seed_offset, epsilon=epsilon
+        )
+
+    def q_values(self, result, obs: Any) -> np.ndarray:
+        from jaxdqn.drivers import host
+
+        return host.q_values_host(result, obs, self.host_env)
+
+    def network(self, config: DQNConfig):
+        from jaxdqn.drivers import host
+
+        return host.network_for(config, self.host_env)
+
+
+def target_for(env: Any) -> DeviceTarget | HostTarget:
+    """Where ``env`` steps: a Gymnasium spec on the host, anything else on the device."""
+    if is_gymnasium_spec(env):
+        return HostTarget(env, inspect_env(env))
+    return DeviceTarget(*resolve_env(env))

@@ -9,8 +9,7 @@ and checkpointing while the device already runs the next.
 
 from __future__ import annotations
 
-import sys
-import time
+import collections
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from typing import Any
@@ -23,18 +22,9 @@ from jax.sharding import PartitionSpec as P
 
 from jaxdqn.agents.dqn import Hyper
 from jaxdqn.config import DQNConfig
-from jaxdqn.drivers.common import (
-    History,
-    Progress,
-    check_memory,
-    hyper_rows,
-    log_every,
-    log_steps,
-    make_result,
-    pad_index,
-    say_padding,
-)
+from jaxdqn.drivers.common import History, check_memory, hyper_rows, pad_index, say_padding
 from jaxdqn.learner import STREAM_EVAL, Plan, SeedState, StepLog, make_plan, seed_key
+from jaxdqn.options import RunOptions
 from jaxdqn.results import TrainResult
 from jaxdqn.trainer import greedy_returns, init_seed, iteration
 
@@ -182,15 +172,6 @@ def to_host(tree: Any) -> Any:
     )
 
 
-def chunk_length(iterations: int, target: int) -> int:
-    """A chunk length near ``target`` that divides ``iterations`` (one compilation)."""
-    target = max(1, min(target, iterations))
-    for length in range(target, max(target // 4, 1) - 1, -1):
-        if iterations % length == 0:
-            return length
-    return target
-
-
 def _grouped(tree: Any, group: int) -> Any:
     return jax.tree.map(lambda x: np.asarray(x).reshape((-1, group, *np.shape(x)[1:])), tree)
 
@@ -230,14 +211,27 @@ def device_mesh(devices: Sequence[jax.Device] | None, num_groups: int) -> Mesh:
 # --------------------------------------------------------------------------------------------
 
 
-class _Setup:
-    """Everything ``train_device`` computes before its first chunk."""
+class DeviceDriver:
+    """The chunk loop's driver (``loop.Driver``) for a pure-JAX environment: the run's
+    state stays on the devices, and each chunk is dispatched before the previous one's logs
+    are read."""
 
-    def __init__(self, config, environment, env_params, seeds, hyper_overrides, devices):
-        num_seeds = len(seeds)
-        group = config.seed_group_size
+    overlaps = True
+
+    def __init__(
+        self,
+        config: DQNConfig,
+        env_id: str,
+        environment: Any,
+        env_params: Any,
+        seeds: np.ndarray,
+        hyper_overrides: dict[str, np.ndarray] | None,
+        options: RunOptions,
+        env_identity: dict[str, Any] | None = None,
+    ):
+        num_seeds, group = len(seeds), config.seed_group_size
         self.plan = make_plan(config, environment, env_params)
-        self.mesh = device_mesh(devices, -(-num_seeds // group))
+        self.mesh = device_mesh(options.devices, -(-num_seeds // group))
         index = pad_index(num_seeds, group * self.mesh.devices.size)
         say_padding(
             num_seeds, len(index), f"groups of {group} × {self.mesh.devices.size} device(s)"
@@ -252,163 +246,84 @@ class _Setup:
         check_memory(self.plan, len(index), env_params, device, places)
         self.runner = DeviceRunner(self.plan, self.mesh)
         self.grouped_args = _grouped((seeds[index].astype(np.int32), hyper, per_seed_env), group)
+        self.env_id, self.seeds, self.env_identity = env_id, seeds, env_identity
+        self.checkpoint_dir, self.resume = options.checkpoint_dir, options.resume
+        self.checkpoints = options.checkpoint_dir is not None
+        self.state: SeedState | None = None
+        self._pending: collections.deque = collections.deque()
+        self._kept: Any = None  # the host copy of the state a checkpoint writes
 
+    def start(self, history: History) -> int:
+        """The state to start from: restored from the latest checkpoint when resuming."""
+        from jaxdqn import checkpoint as ckpt  # local: orbax is slow to import
 
-def train_device(
-    config: DQNConfig,
-    env_id: str,
-    environment: Any,
-    env_params: Any,
-    seeds: np.ndarray,
-    hyper_overrides: dict[str, np.ndarray] | None = None,
-    *,
-    env_identity: dict[str, Any] | None = None,
-    tensorboard: Any = None,
-    devices: Sequence[jax.Device] | None = None,
-    chunk_steps: int | None = None,
-    log_interval: int | None = None,
-    progress: bool = True,
-    checkpoint_dir: Any = None,
-    resume: bool = False,
-    callback: Callable[[int], None] | None = None,
-) -> TrainResult:
-    """Train one DQN per row of ``seeds`` on a pure-JAX environment (see ``jaxdqn.train``).
+        if self.checkpoint_dir is not None and self.resume:
+            restored = ckpt.restore(
+                self.checkpoint_dir,
+                self.plan.config,
+                self.env_id,
+                self.seeds,
+                self.runner.abstract_state(*self.grouped_args),
+                max_step=self.plan.config.num_iterations,
+                env_identity=self.env_identity,
+            )
+            if restored is not None:
+                state, t, history_data = restored
+                history.restore(history_data)
+                self.state = self.runner.put(state)
+                return t
+        self.state = self.runner.init(*self.grouped_args)
+        return 0
 
-    ``env_identity``: what a checkpoint records of the environment, so that a resume refuses
-    changed environment parameters."""
-    setup = _Setup(config, environment, env_params, seeds, hyper_overrides, devices)
-    setup.env_identity = env_identity
-    setup.tensorboard = tensorboard
-    iterations = config.num_iterations
-    default_chunk = max(1, iterations // 20)
-    length = chunk_length(
-        iterations, default_chunk if chunk_steps is None else max(1, chunk_steps // config.num_envs)
-    )
-    history = History(len(seeds), iterations, log_every(config, log_interval), config.num_envs)
-    state, t = _initial_state(setup, history, env_id, seeds, checkpoint_dir, resume)
-    bar = Progress(
-        config.total_timesteps,
-        len(seeds),
-        progress and jax.process_index() == 0,
-        start_step=t * config.num_envs,
-    )
-    wall_start = time.perf_counter()
-    try:
-        state = _run_chunks(
-            setup, state, t, length, history, bar, env_id, seeds, checkpoint_dir, callback
+    def submit(self, t0: int, t1: int) -> None:
+        """Dispatch steps ``t0 .. t1 - 1``; the previous state is donated to them."""
+        state, logs, diverged = self.runner.run_chunk(self.state, t0, t1 - t0)
+        self.state = state
+        self._pending.append((logs, diverged))
+
+    def keep_for_checkpoint(self) -> None:
+        # Under jax.distributed every process gathers (a collective) and process 0 writes:
+        # the checkpoint directory must be shared.
+        if self.checkpoints and self._kept is None:
+            self._kept = to_host(self.state)
+
+    def collect(self) -> tuple[StepLog, int]:
+        logs, diverged = to_host(self._pending[0])
+        self._pending.popleft()
+        num_seeds = len(self.seeds)
+        return _logs_to_seeds(logs, num_seeds), int(
+            np.asarray(diverged).reshape(-1)[:num_seeds].sum()
         )
-    finally:
-        bar.close()
-    wall_time = time.perf_counter() - wall_start
-    final = _ungrouped(
-        to_host(
-            {
-                "params": state.params,
-                "eval_returns": state.eval_returns,
-                "diverged": state.diverged,
-                "diverged_step": state.diverged_step,
-            }
-        ),
-        len(seeds),
-    )
-    if tensorboard is not None and jax.process_index() == 0:
-        eval_steps = (np.arange(setup.plan.num_evals) + 1) * setup.plan.eval_every
-        tensorboard.write_evaluations(eval_steps * config.num_envs, final["eval_returns"].mean(-1))
-    return make_result(
-        env_id=env_id,
-        plan=setup.plan,
-        seeds=seeds,
-        history=history,
-        final=final,
-        eval_returns=final["eval_returns"],
-        hyperparams=setup.hyper_values,
-        wall_time=wall_time,
-    )
 
+    def save(self, t: int, history: History) -> None:
+        from jaxdqn import checkpoint as ckpt
 
-def _initial_state(setup, history, env_id, seeds, checkpoint_dir, resume):
-    """The state to start from and its step: restored from the latest checkpoint when
-    resuming, else fresh."""
-    from jaxdqn import checkpoint as ckpt  # local: orbax is slow to import
+        if self._kept is not None and jax.process_index() == 0:
+            config = self.plan.config
+            ckpt.save(
+                self.checkpoint_dir,
+                self._kept,
+                t,
+                history.state(),
+                config,
+                self.env_id,
+                self.seeds,
+                env_identity=self.env_identity,
+            )
+        self._kept = None
 
-    if checkpoint_dir is not None and resume:
-        abstract = setup.runner.abstract_state(*setup.grouped_args)
-        restored = ckpt.restore(
-            checkpoint_dir,
-            setup.plan.config,
-            env_id,
-            seeds,
-            abstract,
-            max_step=setup.plan.config.num_iterations,
-            env_identity=setup.env_identity,
-        )
-        if restored is not None:
-            state, t, history_data = restored
-            history.restore(history_data)
-            return setup.runner.put(state), t
-    return setup.runner.init(*setup.grouped_args), 0
+    def finish(self) -> dict[str, Any]:
+        state = self.state
+        final = {
+            "params": state.params,
+            "eval_returns": state.eval_returns,
+            "diverged": state.diverged,
+            "diverged_step": state.diverged_step,
+        }
+        return _ungrouped(to_host(final), len(self.seeds))
 
-
-def _run_chunks(setup, state, t, length, history, bar, env_id, seeds, checkpoint_dir, callback):
-    """Run the chunks from step ``t`` to the end, reading each chunk's logs while the next
-    runs. A chunk's state donates the previous one, so a checkpoint copies the state to the
-    host before the next chunk is dispatched."""
-    from jaxdqn import checkpoint as ckpt
-
-    runner, config = setup.runner, setup.plan.config
-    iterations, num_seeds = config.num_iterations, len(seeds)
-
-    def dispatch(state: SeedState, t0: int) -> tuple | None:
-        if t0 >= iterations:
-            return None
-        steps = min(length, iterations - t0)
-        return (t0, t0 + steps, *runner.run_chunk(state, t0, steps))
-
-    bar.compiling()
-    pending = dispatch(state, t)
-    try:
-        while pending is not None:
-            t0, t, state, logs, diverged_now = pending
-            host_state = None
-            interrupted = False
-            try:
-                if checkpoint_dir is not None:
-                    # Under jax.distributed every process gathers (a collective) and
-                    # process 0 writes: the checkpoint directory must be shared.
-                    host_state = to_host(state)
-                pending = dispatch(state, t)
-                host_logs, diverged = to_host((logs, diverged_now))
-            except KeyboardInterrupt:
-                interrupted = True
-                if checkpoint_dir is not None and host_state is None:
-                    host_state = to_host(state)  # not donated yet: the interrupt came first
-                host_logs, diverged = to_host((logs, diverged_now))
-            history.add(_logs_to_seeds(host_logs, num_seeds), t0)
-            if setup.tensorboard is not None and jax.process_index() == 0:
-                setup.tensorboard.write(history, log_steps(history, config), t)
-            num_diverged = int(np.asarray(diverged).reshape(-1)[:num_seeds].sum())
-            bar.update(t * config.num_envs, history.recent_return(), num_diverged)
-            if host_state is not None and jax.process_index() == 0:
-                ckpt.save(
-                    checkpoint_dir,
-                    host_state,
-                    t,
-                    history.state(),
-                    config,
-                    env_id,
-                    seeds,
-                    env_identity=setup.env_identity,
-                )
-            if interrupted:
-                raise KeyboardInterrupt
-            if callback is not None:
-                callback(t * config.num_envs)
-    except KeyboardInterrupt:
-        bar.close()
-        where = f"; resume with resume=True from {checkpoint_dir}" if checkpoint_dir else ""
-        print(f"jaxdqn: interrupted at step {t * config.num_envs:,}{where}", file=sys.stderr)
-        raise
-    return state
+    def close(self) -> None:
+        self._pending.clear()
 
 
 # --------------------------------------------------------------------------------------------

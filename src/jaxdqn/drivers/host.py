@@ -13,9 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-import sys
-import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from typing import Any
 
 import gymnasium
@@ -26,7 +24,8 @@ import numpy as np
 from jaxdqn.agents.dqn import Hyper
 from jaxdqn.agents.networks import QNetwork, q_network
 from jaxdqn.config import DQNConfig
-from jaxdqn.drivers import common
+from jaxdqn.drivers import common, loop
+from jaxdqn.envs.core import truncated_only
 from jaxdqn.envs.gymnasium_host import (
     DEFAULT_VECTORIZATION,
     HostEnv,
@@ -45,6 +44,7 @@ from jaxdqn.learner import (
     make_plan,
     train_step,
 )
+from jaxdqn.options import RunOptions
 from jaxdqn.results import TrainResult
 
 
@@ -266,34 +266,47 @@ def q_values_host(result: TrainResult, obs: Any, host_env: HostEnv) -> np.ndarra
 # --------------------------------------------------------------------------------------------
 
 
-class _HostRun:
-    """One host-driven run: the vector env, the group learners and the host's records."""
+class HostDriver:
+    """The chunk loop's driver (``loop.Driver``) for a Gymnasium environment: one vector env
+    on the host holds every seed's copies, and the learners run jitted, one call per group."""
 
-    def __init__(self, config, host_env, seeds, hyper_overrides, devices, log_interval):
+    overlaps = False  # each step needs the host: nothing to overlap
+    checkpoints = False  # a Gymnasium environment's state lives in Python objects
+
+    def __init__(
+        self,
+        config: DQNConfig,
+        host_env: HostEnv,
+        seeds: np.ndarray,
+        hyper_overrides: dict[str, np.ndarray] | None,
+        options: RunOptions,
+        vectorization: Vectorization = DEFAULT_VECTORIZATION,
+    ):
+        if options.checkpoint_dir is not None or options.resume:
+            raise ValueError(
+                "checkpoint_dir/resume are not supported for host-stepped Gymnasium "
+                "environments: their state lives in Gymnasium's Python objects"
+            )
+        if vectorization not in ("sync", "async"):
+            raise ValueError(f"vectorization must be 'sync' or 'async', got {vectorization!r}")
         self.config, self.host_env, self.seeds = config, host_env, seeds
+        self.vectorization = vectorization
         num_seeds, group = len(seeds), config.seed_group_size
         self.index = common.pad_index(num_seeds, group)
         common.say_padding(num_seeds, len(self.index), f"groups of {group}")
         self.hyper_values = common.hyper_rows(config, num_seeds, hyper_overrides)
         # The device programs never touch the environment: a plan without it is their key.
         self.plan = dataclasses.replace(make_plan(config, host_env, host_env.params), env=None)
-        devices = list(jax.devices() if devices is None else devices)
-        if not devices:
-            raise ValueError("devices must not be empty")
+        devices = list(jax.devices() if options.devices is None else options.devices)
         common.check_memory(self.plan, len(self.index), None, devices[0], 1)
         self.learners = GroupLearners(self.plan, devices, group, len(self.index) // group)
-        self.history = common.History(
-            num_seeds,
-            config.num_iterations,
-            common.log_every(config, log_interval),
-            config.num_envs,
-        )
         self.eval_returns = np.full(
             (num_seeds, self.plan.num_evals, config.eval_episodes), np.nan, np.float32
         )
         self.episode_return = np.zeros((num_seeds, config.num_envs), np.float32)
         self.episode_length = np.zeros((num_seeds, config.num_envs), np.int64)
         self.logs = self._empty_logs()
+        self.venv = None
         self.eval_venv = None
 
     @staticmethod
@@ -305,11 +318,12 @@ class _HostRun:
         shape = (len(self.seeds), self.config.num_envs, *np.shape(x)[1:])
         return np.asarray(x).reshape(shape)[self.index]
 
-    def start(self, venv) -> None:
+    def start(self, history: common.History) -> int:
         """Reset every sub-env, initialise the learners, pick the first actions."""
         num_envs = self.config.num_envs
+        self.venv = self.host_env.vector(len(self.seeds) * num_envs, self.vectorization)
         seeds = [reset_seed(s, STREAM_STEP, j) for s in self.seeds for j in range(num_envs)]
-        obs, _ = venv.reset(seed=seeds)
+        obs, _ = self.venv.reset(seed=seeds)
         hyper = Hyper(**{k: v[self.index] for k, v in self.hyper_values.items()})
         self.blocks = self.learners.init(
             self.seeds[self.index].astype(np.int32),
@@ -319,17 +333,25 @@ class _HostRun:
         outs = self.learners.first_actions(self.blocks)
         self.actions_on_device = [o[0] for o in outs]
         self.action, self.eps = self.learners.join(jax.device_get(outs), len(self.seeds))
+        return 0
 
-    def step(self, venv, t: int) -> None:
+    def submit(self, t0: int, t1: int) -> None:
+        """Steps ``t0 .. t1 - 1``, with the in-loop evaluations that fall among them."""
+        for t in range(t0, t1):
+            self.step(t)
+            if self.plan.eval_every and (t + 1) % self.plan.eval_every == 0:
+                self.evaluate(t)
+
+    def step(self, t: int) -> None:
         """Vector step ``t``: the environments on the host, then the learners."""
         num_seeds, num_envs = len(self.seeds), self.config.num_envs
-        next_obs, reward, terminated, truncated, info = venv.step(
+        next_obs, reward, terminated, truncated, info = self.venv.step(
             self.action.reshape(-1) + self.host_env.action_start
         )
         next_obs = np.asarray(next_obs, self.host_env.obs_dtype)
         reward = np.asarray(reward, np.float32)
         terminated = np.asarray(terminated, bool)
-        truncated = np.asarray(truncated, bool) & ~terminated
+        truncated = truncated_only(terminated, np.asarray(truncated, bool))
         # Host-side episode records (the device keeps its own counters for ε decay).
         self.episode_return += reward.reshape(num_seeds, num_envs)
         self.episode_length += 1
@@ -365,12 +387,12 @@ class _HostRun:
                 "assumes truncations only at the time limit"
             )
 
-    def evaluate(self, t: int, vectorization: Vectorization) -> None:
+    def evaluate(self, t: int) -> None:
         """The in-loop greedy evaluation after step ``t``."""
         c, plan = self.config, self.plan
         if self.eval_venv is None:
             count = len(self.seeds) * c.eval_episodes
-            self.eval_venv = self.host_env.vector(count, vectorization)
+            self.eval_venv = self.host_env.vector(count, self.vectorization)
             self.greedy = greedy_fn(plan.network, c.seed_group_size)
         number = (t + 1) // plan.eval_every - 1
         params = self.learners.join(
@@ -386,18 +408,23 @@ class _HostRun:
             self.host_env, self.eval_venv, self.greedy, params, reset, plan.eval_steps
         )
 
-    def flush(self, chunk_start: int) -> int:
-        """Move the steps since ``chunk_start`` into the history; the number diverged."""
+    def collect(self) -> tuple[StepLog, int]:
+        """The steps since the last collect, and the number of seeds diverged."""
         logs = StepLog(**{k: np.stack(v, axis=1) for k, v in self.logs.items()})
-        self.history.add(logs, chunk_start)
         self.logs = self._empty_logs()
         diverged = self.learners.join(
             jax.device_get([b.diverged for b in self.blocks]), len(self.seeds)
         )
-        return int(diverged.sum())
+        return logs, int(diverged.sum())
 
-    def final(self) -> dict[str, Any]:
-        return self.learners.join(
+    def keep_for_checkpoint(self) -> None:
+        pass  # no checkpoints (see ``checkpoints``)
+
+    def save(self, t: int, history: common.History) -> None:
+        pass  # no checkpoints (see ``checkpoints``)
+
+    def finish(self) -> dict[str, Any]:
+        final = self.learners.join(
             jax.device_get(
                 [
                     {"params": b.params, "diverged": b.diverged, "diverged_step": b.diverged_step}
@@ -406,6 +433,12 @@ class _HostRun:
             ),
             len(self.seeds),
         )
+        return final | {"eval_returns": self.eval_returns}
+
+    def close(self) -> None:
+        for venv in (self.venv, self.eval_venv):
+            if venv is not None:
+                venv.close()
 
 
 def train_host(
@@ -414,65 +447,15 @@ def train_host(
     seeds: np.ndarray,
     hyper_overrides: dict[str, np.ndarray] | None = None,
     *,
-    devices: Sequence[jax.Device] | None = None,
-    log_interval: int | None = None,
-    progress: bool = True,
-    callback: Callable[[int], None] | None = None,
     vectorization: Vectorization = DEFAULT_VECTORIZATION,
-    tensorboard: Any = None,
+    **options: Any,
 ) -> TrainResult:
     """Train one DQN per row of ``seeds`` on a host-stepped Gymnasium environment.
 
     ``vectorization``: ``"sync"`` (``SyncVectorEnv``, the default) or ``"async"``
-    (``AsyncVectorEnv``, one worker process per sub-env).
+    (``AsyncVectorEnv``, one worker process per sub-env); ``options``: ``RunOptions`` fields.
     """
-    if vectorization not in ("sync", "async"):
-        raise ValueError(f"vectorization must be 'sync' or 'async', got {vectorization!r}")
-    run = _HostRun(
-        config, host_env, np.asarray(seeds, np.int64), hyper_overrides, devices, log_interval
-    )
-    iterations, num_envs = config.num_iterations, config.num_envs
-    chunk = max(1, iterations // 20)
-    venv = host_env.vector(len(seeds) * num_envs, vectorization)
-    bar = common.Progress(config.total_timesteps, len(seeds), progress)
-    wall_start = time.perf_counter()
-    steps_done = 0
-    try:
-        bar.compiling()
-        run.start(venv)
-        chunk_start = 0
-        for t in range(iterations):
-            run.step(venv, t)
-            steps_done = (t + 1) * num_envs
-            if run.plan.eval_every and (t + 1) % run.plan.eval_every == 0:
-                run.evaluate(t, vectorization)
-            if t + 1 - chunk_start == chunk or t == iterations - 1:
-                num_diverged = run.flush(chunk_start)
-                if tensorboard is not None:
-                    tensorboard.write(run.history, common.log_steps(run.history, config), t + 1)
-                chunk_start = t + 1
-                bar.update(steps_done, run.history.recent_return(), num_diverged)
-                if callback is not None:
-                    callback(steps_done)
-    except KeyboardInterrupt:
-        bar.close()
-        print(f"jaxdqn: interrupted at step {steps_done:,}", file=sys.stderr)
-        raise
-    finally:
-        venv.close()
-        if run.eval_venv is not None:
-            run.eval_venv.close()
-    bar.close()
-    if tensorboard is not None:
-        eval_steps = (np.arange(run.plan.num_evals) + 1) * run.plan.eval_every * num_envs
-        tensorboard.write_evaluations(eval_steps, run.eval_returns.mean(-1))
-    return common.make_result(
-        env_id=host_env.env_id,
-        plan=run.plan,
-        seeds=run.seeds,
-        history=run.history,
-        final=run.final(),
-        eval_returns=run.eval_returns,
-        hyperparams=run.hyper_values,
-        wall_time=time.perf_counter() - wall_start,
-    )
+    seeds = np.asarray(seeds, np.int64)
+    run_options = RunOptions.of(**options)
+    driver = HostDriver(config, host_env, seeds, hyper_overrides, run_options, vectorization)
+    return loop.run(driver, host_env.env_id, seeds, run_options)

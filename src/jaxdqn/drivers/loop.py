@@ -1,0 +1,177 @@
+"""The chunk loop, written once for both drivers.
+
+A driver (``device.DeviceDriver``, ``host.HostDriver``) runs chunks of steps and hands back
+their logs; this loop does everything around them: the history, progress, TensorBoard, the
+checkpoint hook, the callback, an interrupt, the final evaluation's logging and the result.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from typing import Any, Protocol
+
+import jax
+import numpy as np
+
+from jaxdqn.drivers.common import History, Progress, log_every, log_steps, make_result
+from jaxdqn.learner import Plan, StepLog
+from jaxdqn.options import RunOptions
+from jaxdqn.results import TrainResult
+
+
+class Driver(Protocol):
+    """What the loop asks of a driver."""
+
+    plan: Plan
+    hyper_values: dict[str, np.ndarray]  # the sweepable values per seed row [S]
+    #: Dispatch the next chunk before reading this one's logs (the device runs them async).
+    overlaps: bool
+    #: Save a checkpoint after every chunk (and on an interrupt).
+    checkpoints: bool
+
+    def start(self, history: History) -> int:
+        """Make (or restore) the initial state; the step it starts from."""
+        ...
+
+    def submit(self, t0: int, t1: int) -> None:
+        """Run steps ``t0 .. t1 - 1`` (or dispatch them)."""
+        ...
+
+    def collect(self) -> tuple[StepLog, int]:
+        """The oldest submitted chunk's logs (leaves ``[S, L, ...]``) and the seeds diverged."""
+        ...
+
+    def keep_for_checkpoint(self) -> None:
+        """Copy the state a checkpoint needs before the next chunk can overwrite it."""
+        ...
+
+    def save(self, t: int, history: History) -> None:
+        """Write the checkpoint of step ``t`` (if ``checkpoints``)."""
+        ...
+
+    def finish(self) -> dict[str, Any]:
+        """The final ``params``, ``diverged``, ``diverged_step`` and ``eval_returns``."""
+        ...
+
+    def close(self) -> None: ...
+
+
+def run(driver: Driver, env_id: str, seeds: np.ndarray, options: RunOptions) -> TrainResult:
+    """Run ``driver`` from its start to the end and make the result."""
+    config = driver.plan.config
+    tensorboard = _tensorboard(options)
+    try:
+        history = History(
+            len(seeds),
+            config.num_iterations,
+            log_every(config, options.log_interval),
+            config.num_envs,
+        )
+        t = driver.start(history)
+        bar = Progress(
+            config.total_timesteps,
+            len(seeds),
+            options.progress and jax.process_index() == 0,
+            start_step=t * config.num_envs,
+        )
+        wall_start = time.perf_counter()
+        try:
+            _chunks(driver, t, history, bar, tensorboard, options)
+        finally:
+            bar.close()
+        wall_time = time.perf_counter() - wall_start
+        final = driver.finish()
+        if tensorboard is not None and jax.process_index() == 0:
+            plan = driver.plan
+            eval_steps = (np.arange(plan.num_evals) + 1) * plan.eval_every * config.num_envs
+            tensorboard.write_evaluations(eval_steps, final["eval_returns"].mean(-1))
+        return make_result(
+            env_id=env_id,
+            plan=driver.plan,
+            seeds=seeds,
+            history=history,
+            final=final,
+            eval_returns=final["eval_returns"],
+            hyperparams=driver.hyper_values,
+            wall_time=wall_time,
+        )
+    finally:
+        driver.close()
+        if tensorboard is not None:
+            tensorboard.close()
+
+
+def _tensorboard(options: RunOptions) -> Any:
+    if options.tensorboard is None:
+        return None
+    from jaxdqn.tblog import TensorBoardLog
+
+    return TensorBoardLog(options.tensorboard, per_seed=options.tensorboard_per_seed)
+
+
+def chunk_length(iterations: int, target: int) -> int:
+    """A chunk length near ``target`` that divides ``iterations`` (one compilation)."""
+    target = max(1, min(target, iterations))
+    for length in range(target, max(target // 4, 1) - 1, -1):
+        if iterations % length == 0:
+            return length
+    return target
+
+
+def _chunks(
+    driver: Driver, t: int, history: History, bar: Progress, tensorboard: Any, options: RunOptions
+) -> None:
+    """Run the chunks from step ``t`` to the end. An overlapping driver runs the next chunk
+    while this one's logs are read; an interrupt still records and checkpoints the chunk
+    that finished before it is raised again."""
+    config = driver.plan.config
+    iterations, num_envs = config.num_iterations, config.num_envs
+    default = max(1, iterations // 20)
+    target = default if options.chunk_steps is None else max(1, options.chunk_steps // num_envs)
+    length = chunk_length(iterations, target)
+
+    def submit(t0: int) -> tuple[int, int] | None:
+        if t0 >= iterations:
+            return None
+        t1 = min(t0 + length, iterations)
+        driver.submit(t0, t1)
+        return t0, t1
+
+    bar.compiling()
+    reached = t
+    try:
+        pending = submit(t)
+        while pending is not None:
+            t0, t1 = pending
+            following = None
+            interrupted = False
+            try:
+                if driver.overlaps:
+                    driver.keep_for_checkpoint()
+                    following = submit(t1)
+                logs, num_diverged = driver.collect()
+            except KeyboardInterrupt:
+                if not driver.checkpoints:
+                    raise
+                interrupted = True
+                driver.keep_for_checkpoint()  # not overwritten yet: the interrupt came first
+                logs, num_diverged = driver.collect()
+            history.add(logs, t0)
+            if tensorboard is not None and jax.process_index() == 0:
+                tensorboard.write(history, log_steps(history, config), t1)
+            bar.update(t1 * num_envs, history.recent_return(), num_diverged)
+            driver.save(t1, history)
+            reached = t1
+            if interrupted:
+                raise KeyboardInterrupt
+            if options.callback is not None:
+                options.callback(t1 * num_envs)
+            pending = following if driver.overlaps else submit(t1)
+    except KeyboardInterrupt:
+        bar.close()
+        where = ""
+        if driver.checkpoints:
+            where = f"; resume with resume=True from {options.checkpoint_dir}"
+        print(f"jaxdqn: interrupted at step {reached * num_envs:,}{where}", file=sys.stderr)
+        raise
