@@ -22,6 +22,7 @@ from jaxdqn.agents import buffer as replay
 from jaxdqn.agents.dqn import Hyper, dqn_loss, epsilon, make_optimizer, select_actions
 from jaxdqn.agents.networks import QNetwork, q_network
 from jaxdqn.config import DQNConfig
+from jaxdqn.envs.core import truncated_only
 
 PRNG_IMPLS = {"threefry": "threefry2x32", "rbg": "rbg", "unsafe_rbg": "unsafe_rbg"}
 # Independent random streams derived from a seed's key.
@@ -235,7 +236,7 @@ def store(plan: Plan, state: SeedState, t: jax.Array, action, step: Transition) 
     chex.assert_shape([action, step.reward, step.terminated, step.truncated], (copies,))
     chex.assert_shape([step.next_obs, step.final_obs], (copies, *plan.obs_shape))
     terminated = jnp.asarray(step.terminated, bool)
-    truncated = jnp.asarray(step.truncated, bool) & ~terminated
+    truncated = truncated_only(terminated, jnp.asarray(step.truncated, bool))
     buffer = replay.add(
         state.buffer, t, action, step.reward, terminated, truncated, step.next_obs, step.final_obs
     )

@@ -15,8 +15,9 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 
-from jaxdqn.agents.dqn import Hyper
+from jaxdqn.agents.dqn import Hyper, epsilon_greedy
 from jaxdqn.config import DQNConfig
+from jaxdqn.envs.core import truncated_only
 from jaxdqn.learner import (
     STREAM_EVAL,
     Plan,
@@ -96,12 +97,11 @@ def greedy_returns(
 
     def step(carry, step_key):
         obs, env_state, total, running = carry
-        action = apply_fn(params, obs).argmax(axis=-1)
+        q = apply_fn(params, obs)
         if epsilon:  # a Python number: ε = 0 compiles exactly the greedy episode
-            key_explore, key_action = jax.random.split(jax.random.fold_in(step_key, 2**20))
-            explore = jax.random.uniform(key_explore, action.shape) < epsilon
-            random_action = jax.random.randint(key_action, action.shape, 0, plan.num_actions)
-            action = jnp.where(explore, random_action, action)
+            action = epsilon_greedy(jax.random.fold_in(step_key, 2**20), q, epsilon)
+        else:
+            action = q.argmax(axis=-1)
         obs, env_state, reward, terminated, truncated, _ = jax.vmap(
             env.step, in_axes=(0, 0, 0, None)
         )(jax.random.split(step_key, episodes), env_state, action, env_params)
@@ -129,7 +129,7 @@ def iteration(plan: Plan, state: SeedState, t: jax.Array) -> tuple[SeedState, St
         state.env_params,
     )
     terminated = jnp.asarray(terminated, bool)
-    truncated = jnp.asarray(truncated, bool) & ~terminated
+    truncated = truncated_only(terminated, jnp.asarray(truncated, bool))
     log_return = state.episode_return + reward
     log_length = state.episode_length + 1
     # STORE, LEARN, UPDATE THE TARGET

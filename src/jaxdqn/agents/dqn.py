@@ -118,7 +118,13 @@ def select_actions(
         # Keras-RL's BoltzmannQPolicy clips Q / τ to [-500, 500] before the exponential.
         logits = jnp.clip(q / hyper.temperature, -500.0, 500.0)
         return jax.random.categorical(key, logits, axis=-1).astype(jnp.int32)
+    return epsilon_greedy(key, q, eps)
+
+
+def epsilon_greedy(key: jax.Array, q: jax.Array, eps: Any) -> jax.Array:
+    """Actions ``[...]`` for ``q [..., A]``: uniform-random with probability ``eps``, else the
+    greedy one (the one exploration rule, in training, evaluation and ``jaxdqn.policy``)."""
     key_explore, key_action = jax.random.split(key)
-    explore = jax.random.uniform(key_explore, q.shape[:1]) < eps
-    random_action = jax.random.randint(key_action, q.shape[:1], 0, q.shape[-1])
+    explore = jax.random.uniform(key_explore, q.shape[:-1]) < eps
+    random_action = jax.random.randint(key_action, q.shape[:-1], 0, q.shape[-1])
     return jnp.where(explore, random_action, q.argmax(axis=-1)).astype(jnp.int32)

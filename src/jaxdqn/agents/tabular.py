@@ -22,6 +22,7 @@ import numpy as np
 from jax.sharding import Mesh
 from jax.sharding import PartitionSpec as P
 
+from jaxdqn.envs.core import truncated_only
 from jaxdqn.envs.maze import Maze, MazeParams, MazeState
 
 EpsilonSchedule = Literal["constant", "linear"]
@@ -254,7 +255,7 @@ def _episode(
         action = jnp.where(explore, jax.random.randint(key_random, (), 0, 4), greedy)
         _, next_state, reward, terminated, _ = env.step_env(key_env, state, action, params)
         terminated = jnp.asarray(terminated, bool)
-        truncated = env.is_truncated(next_state, params) & ~terminated
+        truncated = truncated_only(terminated, env.is_truncated(next_state, params))
         next_cell, _ = _state_cells(env, next_state)
         # Termination: no bootstrap. Truncation: bootstrap from the real next state.
         bootstrap = jnp.where(terminated, 0.0, gamma * q[next_cell, goal].max())

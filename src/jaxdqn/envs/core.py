@@ -30,6 +30,12 @@ class EnvParams:
     max_steps_in_episode: int = 1
 
 
+def truncated_only(terminated: Any, truncated: Any) -> Any:
+    """``truncated`` where the episode did not also terminate (numpy or JAX bools): a step
+    that does both counts as terminated, with nothing to bootstrap from, as in Gymnasium."""
+    return truncated & ~terminated
+
+
 TEnvState = TypeVar("TEnvState", bound=EnvState)
 TEnvParams = TypeVar("TEnvParams", bound=EnvParams)
 
