@@ -10,9 +10,16 @@ import numpy as np
 from scipy import stats as scipy_stats
 
 
-def iqm(values: np.ndarray) -> float:
-    """The mean of the middle 50% of seeds (scipy's ``trim_mean(x, 0.25)``, as rliable)."""
-    return float(scipy_stats.trim_mean(np.asarray(values, np.float64), 0.25))
+def iqm(values: np.ndarray, axis: int | None = None) -> float | np.ndarray:
+    """The mean of the middle 50% of seeds (scipy's ``trim_mean(x, 0.25)``, as rliable);
+    along ``axis`` if given, else over all values."""
+    result = scipy_stats.trim_mean(np.asarray(values, np.float64), 0.25, axis=axis)
+    return float(result) if axis is None else result
+
+
+# Statistics that take ``axis=``: a bootstrap computes them for every resample in one call
+# (2,000 calls of scipy's trim_mean took 0.7 s; one call over the rows gives equal floats).
+_ROW_WISE = (np.mean, np.median, iqm)
 
 
 def bootstrap_ci(
@@ -22,7 +29,11 @@ def bootstrap_ci(
     if values.size < 2:
         return float("nan"), float("nan")
     picks = _resamples(values.size, resamples, seed)
-    return _percentile_interval(np.array([statistic(values[p]) for p in picks]), level)
+    if statistic in _ROW_WISE:  # one call over all resamples, the same numbers bit for bit
+        estimates = statistic(values[picks], axis=1)
+    else:
+        estimates = np.array([statistic(values[p]) for p in picks])
+    return _percentile_interval(estimates, level)
 
 
 def summarize(per_seed: np.ndarray) -> dict:
