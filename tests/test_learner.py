@@ -1,0 +1,115 @@
+"""The learner's pure functions, one at a time: the schedule, the target update, one
+gradient step against a hand-computed loss, and the freeze of a diverging seed."""
+
+from __future__ import annotations
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import optax
+import pytest
+
+import jaxdqn
+from jaxdqn import learner
+from jaxdqn.agents import buffer as replay
+from jaxdqn.agents.dqn import Hyper
+
+CONFIG = jaxdqn.DQNConfig(
+    total_timesteps=200,
+    learning_starts=10,
+    train_freq=4,
+    target_update_interval=8,
+    buffer_size=64,
+    batch_size=4,
+    net_arch=(8,),
+    seed_group_size=1,
+    loss="mse",
+)
+
+
+@pytest.fixture(scope="module")
+def plan():
+    env, params = jaxdqn.make("Tank-v0")
+    return learner.make_plan(CONFIG, env, params)
+
+
+def _state(plan, tau: float = 1.0):
+    obs = jnp.zeros((CONFIG.num_envs, *plan.obs_shape), plan.obs_dtype)
+    hyper = Hyper.from_config(CONFIG, tau=tau)
+    return learner.init_state(plan, jnp.int32(3), hyper, obs, None, None, num_evals=0)
+
+
+def test_the_schedule_depends_on_the_step_alone(plan):
+    learns = [bool(learner.should_learn(plan, jnp.int32(t))) for t in range(40)]
+    expected = [(t + 1) > CONFIG.learning_starts and (t + 1) % 4 == 0 for t in range(40)]
+    assert learns == expected
+    targets = [bool(learner.should_update_target(plan, jnp.int32(t))) for t in range(40)]
+    assert targets == [(t + 1) % 8 == 0 for t in range(40)]
+
+
+@pytest.mark.parametrize("tau", [1.0, 0.25])
+def test_the_target_moves_by_tau(plan, tau):
+    state = _state(plan, tau)
+    moved = jax.tree.map(lambda p: p + 1.0, state.params)
+    updated = learner.update_target(state.replace(params=moved))
+    for new, online, old in zip(
+        jax.tree.leaves(updated.target_params),
+        jax.tree.leaves(moved),
+        jax.tree.leaves(state.target_params),
+        strict=True,
+    ):
+        np.testing.assert_allclose(new, tau * online + (1 - tau) * old, rtol=1e-6)
+
+
+def _batch(plan, key):
+    k_obs, k_next, k_ret = jax.random.split(key, 3)
+    size = CONFIG.batch_size
+    shape = (size, *plan.obs_shape)
+    return replay.Batch(
+        obs=jax.random.uniform(k_obs, shape),
+        action=jnp.arange(size, dtype=jnp.int32) % plan.num_actions,
+        returns=jax.random.normal(k_ret, (size,)),
+        discount=jnp.array([0.99, 0.0, 0.99**2, 0.99]),
+        next_obs=jax.random.uniform(k_next, shape),
+    )
+
+
+def test_one_gradient_step_is_adam_on_the_hand_computed_mse(plan):
+    state = _state(plan)
+    batch = _batch(plan, jax.random.key(0))
+    apply = plan.network.apply
+
+    def loss_by_hand(params):
+        q = apply(params, batch.obs)[jnp.arange(CONFIG.batch_size), batch.action]
+        next_value = apply(state.target_params, batch.next_obs).max(-1)
+        target = batch.returns + batch.discount * next_value
+        return jnp.mean((q - jax.lax.stop_gradient(target)) ** 2)
+
+    new_params, _, loss, _ = learner.gradient_update(
+        plan, state.params, state.target_params, state.opt_state, batch
+    )
+    np.testing.assert_allclose(loss, loss_by_hand(state.params), rtol=1e-6)
+    grads = jax.grad(loss_by_hand)(state.params)
+    adam = optax.chain(
+        optax.clip_by_global_norm(CONFIG.max_grad_norm),
+        optax.adam(CONFIG.learning_rate, eps=CONFIG.adam_eps),
+    )
+    updates, _ = adam.update(grads, adam.init(state.params), state.params)
+    expected = optax.apply_updates(state.params, updates)
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, atol=1e-7), new_params, expected)
+
+
+def test_a_non_finite_update_freezes_the_seed_and_marks_it(plan):
+    state = _state(plan)
+    # Fill the buffer with one transition whose reward is infinite: every update is nan.
+    action = jnp.zeros((CONFIG.num_envs,), jnp.int32)
+    obs = jnp.ones((CONFIG.num_envs, *plan.obs_shape), plan.obs_dtype)
+    step = learner.Transition(
+        obs, obs, jnp.full((CONFIG.num_envs,), jnp.inf), jnp.array([False]), jnp.array([False])
+    )
+    for t in range(12):
+        state = learner.store(plan, state, jnp.int32(t), action, step)
+    frozen, loss, _ = learner.learn(plan, state, jax.random.key(1), jnp.int32(11))
+    assert not np.isfinite(loss)
+    assert bool(frozen.diverged) and int(frozen.diverged_step) == 12 * CONFIG.num_envs
+    jax.tree.map(np.testing.assert_array_equal, frozen.params, state.params)
