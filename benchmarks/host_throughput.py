@@ -37,7 +37,7 @@ import numpy as np
 import _common
 from jaxdqn import DQNConfig
 from jaxdqn.drivers.host import train_host
-from jaxdqn.envs.gymnasium_host import inspect_env
+from jaxdqn.envs.from_gymnasium import inspect_env
 from jaxdqn.experiments import seed_consistency
 
 ENVS = ("gymnasium:LunarLander-v3", "gymnasium:Acrobot-v1")

@@ -13,7 +13,7 @@ from packaging.utils import canonicalize_name
 
 import jaxdqn
 from jaxdqn import deps
-from jaxdqn.envs.gymnasium_host import inspect_env
+from jaxdqn.envs.from_gymnasium import inspect_env
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -17,7 +17,7 @@ from gymnasium import spaces
 import jaxdqn
 from compare import assert_same_run
 from jaxdqn.drivers.host import evaluate_host, train_host
-from jaxdqn.envs.gymnasium_host import inspect_env, reset_seed
+from jaxdqn.envs.from_gymnasium import inspect_env, reset_seed
 
 GAMMA = 0.9
 

@@ -9,7 +9,7 @@ import numpy as np
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from jaxdqn.envs.acrobot import Acrobot, AcrobotState
-from jaxdqn.envs.gymnasium_host import reset_seed
+from jaxdqn.envs.from_gymnasium import reset_seed
 from jaxdqn.experiments.shared_resets import (
     AcrobotFromStates,
     StatesParams,

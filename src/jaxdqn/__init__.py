@@ -13,7 +13,7 @@ from jaxdqn.api import evaluate, policy, q_values, seed_params, sweep, train, tr
 from jaxdqn.config import SWEEPABLE_FIELDS, DQNConfig
 from jaxdqn.devices import configure_cpu_devices, device_status
 from jaxdqn.envs import ENV_IDS, make
-from jaxdqn.envs.gym_adapter import GymnasiumEnv, JaxVectorEnv, register_gymnasium_envs
+from jaxdqn.envs.to_gymnasium import GymnasiumEnv, JaxVectorEnv, register_gymnasium_envs
 from jaxdqn.options import RunOptions
 from jaxdqn.process import configure
 from jaxdqn.results import TrainResult

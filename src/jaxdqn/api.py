@@ -23,7 +23,7 @@ from jaxdqn.agents.dqn import epsilon_greedy
 from jaxdqn.config import SWEEPABLE_FIELDS, DQNConfig
 from jaxdqn.drivers import target_for
 from jaxdqn.envs import record as env_record
-from jaxdqn.envs.gymnasium_host import is_gymnasium_spec, parse_spec
+from jaxdqn.envs.from_gymnasium import is_gymnasium_spec, parse_spec
 from jaxdqn.inputs import check_count, resolve_seeds
 from jaxdqn.options import RunOptions
 from jaxdqn.results import TrainResult

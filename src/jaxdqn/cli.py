@@ -309,7 +309,7 @@ def _resolve_env(args: argparse.Namespace) -> Any:
 
     kwargs = _env_kwargs(args)
     if args.env.startswith("gymnasium:"):
-        from jaxdqn.envs.gymnasium_host import inspect_env
+        from jaxdqn.envs.from_gymnasium import inspect_env
 
         spec = (args.env, kwargs)
         inspect_env(spec)

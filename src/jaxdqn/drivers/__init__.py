@@ -14,7 +14,7 @@ import numpy as np
 
 from jaxdqn.config import DQNConfig
 from jaxdqn.envs import record as env_record
-from jaxdqn.envs.gymnasium_host import HostEnv, inspect_env, is_gymnasium_spec
+from jaxdqn.envs.from_gymnasium import HostEnv, inspect_env, is_gymnasium_spec
 from jaxdqn.inputs import resolve_env
 from jaxdqn.options import RunOptions
 from jaxdqn.results import TrainResult

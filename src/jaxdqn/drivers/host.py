@@ -14,7 +14,7 @@ from __future__ import annotations
 import dataclasses
 import functools
 from collections.abc import Callable
-from typing import Any
+from typing import Any, NamedTuple
 
 import gymnasium
 import jax
@@ -26,7 +26,7 @@ from jaxdqn.agents.networks import QNetwork, q_network
 from jaxdqn.config import DQNConfig
 from jaxdqn.drivers import common, loop
 from jaxdqn.envs.core import truncated_only
-from jaxdqn.envs.gymnasium_host import (
+from jaxdqn.envs.from_gymnasium import (
     DEFAULT_VECTORIZATION,
     HostEnv,
     Vectorization,
@@ -77,6 +77,31 @@ def unpack_transition(packed: jax.Array, obs_dtype: Any) -> Transition:
     )
 
 
+class StepStats(NamedTuple):
+    """What the host reads back after a group's step: the next actions ``[..., E]`` and the
+    step's ε, loss and mean Q ``[...]``, packed as one float32 row ``[..., E + 3]`` so that a
+    group's step costs one device-to-host read (an action index is exact in float32)."""
+
+    next_action: Any
+    epsilon: Any
+    loss: Any
+    q_mean: Any
+
+    def pack(self) -> jax.Array:
+        scalars = jnp.stack([self.epsilon, self.loss, self.q_mean], axis=-1)
+        return jnp.concatenate([self.next_action.astype(jnp.float32), scalars], axis=-1)
+
+    @classmethod
+    def unpack(cls, packed: np.ndarray) -> StepStats:
+        num_envs = packed.shape[-1] - 3
+        return cls(
+            next_action=packed[..., :num_envs].astype(np.int32),
+            epsilon=packed[..., num_envs],
+            loss=packed[..., num_envs + 1],
+            q_mean=packed[..., num_envs + 2],
+        )
+
+
 # --------------------------------------------------------------------------------------------
 # The device side: one program per group of seeds
 # --------------------------------------------------------------------------------------------
@@ -100,12 +125,7 @@ def _group_programs(plan: Plan) -> tuple[Callable, Callable, Callable]:
         def one(s, a, row):
             s, loss, q_mean = train_step(plan, s, t, a, unpack_transition(row, s.obs.dtype))
             next_action, eps = act(plan, s, t + 1)
-            # One host read per group and step: [next actions (E), ε, loss, mean Q] as
-            # floats (an action index is exact in float32).
-            stats = jnp.concatenate(
-                [next_action.astype(jnp.float32), jnp.stack([eps, loss, q_mean])]
-            )
-            return s, (next_action, stats)
+            return s, (next_action, StepStats(next_action, eps, loss, q_mean).pack())
 
         return jax.vmap(one)(group, action, packed)
 
@@ -366,15 +386,16 @@ class HostDriver:
             self.blocks, t, self.actions_on_device, self.learners.put(pack_transition(step))
         )
         self.actions_on_device = [o[0] for o in outs]
-        stats = self.learners.join(jax.device_get([o[1] for o in outs]), num_seeds)
+        stats = StepStats.unpack(
+            self.learners.join(jax.device_get([o[1] for o in outs]), num_seeds)
+        )
         self.logs["done"].append(done)
         self.logs["episode_return"].append(self.episode_return.copy())
         self.logs["episode_length"].append(self.episode_length.copy())
-        self.logs["loss"].append(stats[:, num_envs + 1])
-        self.logs["q_mean"].append(stats[:, num_envs + 2])
+        self.logs["loss"].append(stats.loss)
+        self.logs["q_mean"].append(stats.q_mean)
         self.logs["epsilon"].append(self.eps)
-        self.action = stats[:, :num_envs].astype(np.int32)  # the next step's actions
-        self.eps = stats[:, num_envs]
+        self.action, self.eps = stats.next_action, stats.epsilon  # the next step's
         self.episode_return[done] = 0.0
         self.episode_length[done] = 0
 

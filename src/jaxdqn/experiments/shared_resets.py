@@ -19,7 +19,7 @@ import numpy as np
 from flax import struct
 
 from jaxdqn.envs.acrobot import Acrobot, AcrobotParams, AcrobotState
-from jaxdqn.envs.gymnasium_host import reset_seed
+from jaxdqn.envs.from_gymnasium import reset_seed
 from jaxdqn.learner import STREAM_STEP
 
 

@@ -17,8 +17,8 @@ from gymnasium.vector import AutoresetMode
 from gymnasium.wrappers import TimeLimit
 
 import jaxdqn
-from jaxdqn.envs import CORE_ENV_IDS, gym_adapter
-from jaxdqn.envs.gym_adapter import GymnasiumEnv, JaxVectorEnv, register_gymnasium_envs
+from jaxdqn.envs import CORE_ENV_IDS, to_gymnasium
+from jaxdqn.envs.to_gymnasium import GymnasiumEnv, JaxVectorEnv, register_gymnasium_envs
 
 MAX_STEPS = 6  # max_steps_in_episode for the rollouts: many episodes in few steps
 NUM_STEPS = 4 * MAX_STEPS
@@ -157,7 +157,7 @@ def test_adapter_follows_the_jax_env_key_path(adapter: GymnasiumEnv):
         )
         obs, reward, terminated, truncated, info = adapter.step(action)
         if compiled is None:
-            compiled = gym_adapter._step._cache_size()
+            compiled = to_gymnasium._step._cache_size()
         episode_steps += 1
         where = f"step {t}"
         assert type(reward) is float and type(terminated) is bool and type(truncated) is bool
@@ -179,7 +179,7 @@ def test_adapter_follows_the_jax_env_key_path(adapter: GymnasiumEnv):
         _assert_same(obs, ref_obs, f"{where}: reset")
         episode_steps, episodes_ended, truncations = 0, episodes_ended + 1, truncations + truncated
     assert episodes_ended >= NUM_STEPS // MAX_STEPS - 1
-    assert gym_adapter._step._cache_size() == compiled, "step compiled more than once"
+    assert to_gymnasium._step._cache_size() == compiled, "step compiled more than once"
 
 
 @pytest.mark.skipif("Tank-v0" not in jaxdqn.ENV_IDS, reason="Tank-v0 is not registered")
@@ -216,7 +216,7 @@ def test_vector_env_equals_sync_vector_env_of_single_adapters(env_id: str):
         obs, rewards, terms, truncs, info = vec.step(actions)
         expected = sync.step(actions)
         if compiled is None:
-            compiled = gym_adapter._vector_step._cache_size()
+            compiled = to_gymnasium._vector_step._cache_size()
         where = f"step {t}"
         for got, want, name in zip(
             (obs, rewards, terms, truncs),
@@ -240,7 +240,7 @@ def test_vector_env_equals_sync_vector_env_of_single_adapters(env_id: str):
                 else:
                     assert info["final_obs"][i] is None
     assert ended >= NUM_ENVS * (NUM_STEPS // MAX_STEPS - 1)
-    assert gym_adapter._vector_step._cache_size() == compiled, "vector step compiled again"
+    assert to_gymnasium._vector_step._cache_size() == compiled, "vector step compiled again"
 
     frames = vec.render()
     assert len(frames) == NUM_ENVS
