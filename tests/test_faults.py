@@ -61,7 +61,6 @@ def _kill_after_a_checkpoint(out, delay: float) -> bool:
     return running
 
 
-@pytest.mark.slow
 def test_sigkill_at_random_points_then_resume_is_bit_identical(tmp_path):
     reference = tmp_path / "reference"
     assert _cli(reference).wait() == 0
