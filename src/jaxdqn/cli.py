@@ -197,7 +197,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def _add_config_fields(train: argparse.ArgumentParser) -> None:
     """Every DQNConfig field as an option under its own name, with its one-line help."""
-    from jaxdqn.config import FIELD_HELP
+    from jaxdqn.config import CHOICES, FIELD_HELP
 
     group = train.add_argument_group("DQNConfig fields (Stable-Baselines3 names and defaults)")
     defaults = DQNConfig()
@@ -212,6 +212,7 @@ def _add_config_fields(train: argparse.ArgumentParser) -> None:
             dest=f"config_{field.name}",
             type=_field_parser(field, default),
             default=None,
+            choices=CHOICES.get(field.name),
             metavar=field.name.upper(),
             help=f"{FIELD_HELP[field.name]} (default {shown})".replace("%", "%%"),
         )

@@ -10,7 +10,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
-from typing import Any, Literal
+from typing import Any, Literal, get_args
 
 LossName = Literal["huber", "mse"]
 OptimizerName = Literal["adam", "rmsprop", "sgd"]
@@ -44,7 +44,9 @@ FIELD_HELP: dict[str, str] = {
     "buffer_size": "replay transitions kept per seed (capped at total_timesteps)",
     "learning_starts": "steps collected before the first update",
     "batch_size": "transitions per gradient update",
-    "tau": "target update weight: θ⁻ ← τθ + (1−τ)θ⁻ (1: hard copy)",
+    "tau": "target update weight: θ⁻ ← τθ + (1−τ)θ⁻ (1: hard copy; the Lunar Lander "
+    "report's soft update at every learning step is tau=1e-3 with "
+    "target_update_interval=train_freq)",
     "gamma": "discount factor",
     "train_freq": "update every this many vector-environment steps",
     "gradient_steps": "gradient updates each time the network is trained",
@@ -64,10 +66,12 @@ FIELD_HELP: dict[str, str] = {
     "dueling": "dueling head: state value plus mean-centred advantages",
     "n_steps": "n-step returns",
     "net_arch": "hidden layer sizes of the MLP, comma-separated",
-    "cnn_channels": "3×3 stride-2 conv layers for image observations, comma-separated",
+    "cnn_channels": "3×3 stride-2 conv layers (ReLU) for image observations (rank 3, uint8 "
+    "scaled to [0, 1]) before net_arch, comma-separated",
     "net_init": "weight initialisation: torch (SB3's), lecun (flax's) or glorot (Keras's)",
-    "replay": "experience replay (false: train on the latest batch only)",
-    "target_network": "a target network (false: targets from the online network)",
+    "replay": "experience replay (false, the lecture's 'ER off': the buffer holds only the "
+    "latest batch_size transitions and every update trains on exactly those)",
+    "target_network": "a target network (false, 'TN off': targets from the online network)",
     "eval_freq": "greedy evaluation every this many steps (0: only at the end)",
     "eval_episodes": "episodes per in-loop evaluation",
     "seed_group_size": "seeds vmapped together; a seed's numbers depend on it, not on the "
@@ -80,52 +84,9 @@ FIELD_HELP: dict[str, str] = {
 class DQNConfig:
     """A DQN run. Defaults are Stable-Baselines3's ``DQN`` defaults unless noted.
 
-    Schedule (environment steps, summed over the ``num_envs`` copies of one seed):
-      total_timesteps: length of the run.
-      num_envs: parallel environment copies per seed (each seed has its own).
-      learning_starts: steps collected before the first update.
-      train_freq: update every ``train_freq`` vector-environment steps.
-      gradient_steps: gradient updates each time.
-      target_update_interval: steps between target updates ``θ⁻ ← τθ + (1−τ)θ⁻``
-        (``tau=1`` is the hard copy every C steps; the Lunar Lander report's soft update at
-        every learning step is ``tau=1e-3, target_update_interval=train_freq``).
-
-    Learning:
-      learning_rate, optimizer ("adam" by default, as SB3), adam_eps, max_grad_norm (global
-      gradient-norm clip; ``math.inf`` turns it off), loss ("huber" = SB3's smooth L1, or "mse" = mean squared error),
-      gamma, n_steps (n-step returns), double_dqn, dueling.
-
-    Replay:
-      buffer_size: transitions kept per seed (capped at ``total_timesteps``, which changes
-        nothing but memory). batch_size: transitions per update.
-      replay: ``False`` is the lecture's "ER off": the buffer holds only the latest
-        ``batch_size`` transitions and every update trains on exactly those.
-      target_network: ``False`` is "TN off": targets come from the online network.
-
-    Network:
-      net_arch: hidden layer sizes of the MLP (ReLU), SB3's ``[64, 64]``.
-      cnn_channels: conv layers (3×3, stride 2, ReLU) used automatically for image
-        observations (rank-3 observations, ``uint8`` scaled to [0, 1]) before ``net_arch``.
-      net_init: how weights and biases are drawn (``agents.networks.INITS``): "torch" (SB3's:
-        PyTorch's default, weights and biases uniform in ±1/√fan_in), "lecun" (flax's) or
-        "glorot" (Keras's).
-
-    Exploration:
-      exploration: "linear" (SB3's schedule: ε from ``exploration_initial_eps`` to
-        ``exploration_final_eps`` over ``exploration_fraction`` of the run), "episode_decay"
-        (ε multiplied by ``epsilon_decay`` after every finished episode, floored at
-        ``exploration_final_eps``: the Lunar Lander report's 0.995 → 0.01), or "boltzmann"
-        (actions drawn from softmax(Q / ``temperature``), as Keras-RL's BoltzmannQPolicy).
-
-    Evaluation:
-      eval_freq: greedy evaluation every ``eval_freq`` steps (0: only at the end, through
-        ``jaxdqn.evaluate``); eval_episodes: episodes per evaluation.
-
-    Reproducibility:
-      seed_group_size: seeds are vmapped in groups of this fixed size (the last group
-        padded), so a seed's floating-point results do not depend on how many seeds run
-        beside it or on how many devices share them.
-      prng_impl: JAX PRNG implementation for the run's keys.
+    Counts are environment steps summed over the ``num_envs`` copies of one seed. The fields
+    are listed below from ``FIELD_HELP``, the one place their meaning is written (``jaxdqn
+    train --help`` prints the same lines); a field of ``CHOICES`` takes one of its names.
     """
 
     total_timesteps: int = 100_000
@@ -227,14 +188,7 @@ class DQNConfig:
             fail("max_grad_norm", "must be > 0 (math.inf: no clipping)")
         if self.adam_eps <= 0:
             fail("adam_eps", "must be > 0")
-        choices = {
-            "loss": ("huber", "mse"),
-            "optimizer": ("adam", "rmsprop", "sgd"),
-            "exploration": ("linear", "episode_decay", "boltzmann"),
-            "prng_impl": ("threefry", "rbg", "unsafe_rbg"),
-            "net_init": ("torch", "lecun", "glorot"),
-        }
-        for name, allowed in choices.items():
+        for name, allowed in CHOICES.items():
             if getattr(self, name) not in allowed:
                 fail(name, f"must be one of {', '.join(allowed)}")
         for name in ("net_arch", "cnn_channels"):
@@ -282,3 +236,22 @@ class DQNConfig:
             raise ValueError(f"DQNConfig has no field(s) {', '.join(map(repr, unknown))}")
         # Runs saved before ``net_init`` existed were trained with flax's default.
         return cls(**{"net_init": "lecun", **data})
+
+
+# The fields that take one of a fixed set of names, read from their ``Literal`` types: the
+# type is the one place the names are written; validation and the CLI's choices use this.
+_LITERALS = {
+    "LossName": LossName,
+    "OptimizerName": OptimizerName,
+    "ExplorationName": ExplorationName,
+    "PrngName": PrngName,
+    "InitName": InitName,
+}
+CHOICES: dict[str, tuple[str, ...]] = {
+    field.name: get_args(_LITERALS[field.type])
+    for field in dataclasses.fields(DQNConfig)
+    if field.type in _LITERALS
+}
+DQNConfig.__doc__ += "\n" + "\n".join(
+    f"    {name}: {FIELD_HELP[name]}" for name in DQNConfig.__dataclass_fields__
+)
