@@ -8,12 +8,13 @@ process.apply_defaults()
 
 # ruff: noqa: E402
 
-from jaxdqn.agents.tabular import QLearningConfig, TabularResult, greedy_success, train_tabular
+from jaxdqn.agents.tabular import QLearningConfig, TabularResult, train_tabular
 from jaxdqn.api import evaluate, policy, q_values, seed_params, sweep, train, trained_env
 from jaxdqn.config import SWEEPABLE_FIELDS, DQNConfig
 from jaxdqn.devices import configure_cpu_devices, device_status
 from jaxdqn.envs import ENV_IDS, make
 from jaxdqn.envs.to_gymnasium import GymnasiumEnv, JaxVectorEnv, register_gymnasium_envs
+from jaxdqn.experiments.maze_analysis import greedy_success
 from jaxdqn.options import RunOptions
 from jaxdqn.process import configure
 from jaxdqn.results import TrainResult

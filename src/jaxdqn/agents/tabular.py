@@ -206,20 +206,29 @@ def epsilon_at(config: QLearningConfig, episode: jax.Array) -> jax.Array:
     return jnp.float32(config.epsilon + progress * (config.epsilon_final - config.epsilon))
 
 
-def _time_limit(params: MazeParams) -> int:
+def time_limit(params: MazeParams) -> int:
     return int(np.asarray(params.max_steps_in_episode))
 
 
-def _state_cells(env: Maze, state: MazeState) -> tuple[jax.Array, jax.Array]:
+def state_cells(env: Maze, state: MazeState) -> tuple[jax.Array, jax.Array]:
     cell = env.cell_index(state.position[0], state.position[1])
     goal = env.cell_index(state.goal[0], state.goal[1])
     return cell, goal
 
 
-def _greedy_with_random_ties(key: jax.Array, q_row: jax.Array) -> jax.Array:
+def greedy_with_random_ties(key: jax.Array, q_row: jax.Array) -> jax.Array:
     """An action of maximal ``q_row [4]``, uniformly among ties."""
     noise = jax.random.uniform(key, q_row.shape)
     return jnp.argmax(jnp.where(q_row == q_row.max(), noise, -1.0))
+
+
+def choose_action(key: jax.Array, q_row: jax.Array, eps: jax.Array) -> tuple[jax.Array, jax.Array]:
+    """The ε-greedy action of one step over ``q_row [4]`` (ties broken at random), and the
+    key left for the environment's step: training and rollouts choose alike."""
+    key_explore, key_random, key_tie, key_env = jax.random.split(key, 4)
+    greedy = greedy_with_random_ties(key_tie, q_row)
+    explore = jax.random.uniform(key_explore) < eps
+    return jnp.where(explore, jax.random.randint(key_random, (), 0, 4), greedy), key_env
 
 
 # --------------------------------------------------------------------------------------------
@@ -247,16 +256,12 @@ def _episode(
 
     def step(carry, t):
         q, state, done, episode_return, length, reached = carry
-        key = jax.random.fold_in(episode_key, t + 1)
-        key_explore, key_random, key_tie, key_env = jax.random.split(key, 4)
-        cell, goal = _state_cells(env, state)
-        greedy = _greedy_with_random_ties(key_tie, q[cell, goal])
-        explore = jax.random.uniform(key_explore) < eps
-        action = jnp.where(explore, jax.random.randint(key_random, (), 0, 4), greedy)
+        cell, goal = state_cells(env, state)
+        action, key_env = choose_action(jax.random.fold_in(episode_key, t + 1), q[cell, goal], eps)
         _, next_state, reward, terminated, _ = env.step_env(key_env, state, action, params)
         terminated = jnp.asarray(terminated, bool)
         truncated = truncated_only(terminated, env.is_truncated(next_state, params))
-        next_cell, _ = _state_cells(env, next_state)
+        next_cell, _ = state_cells(env, next_state)
         # Termination: no bootstrap. Truncation: bootstrap from the real next state.
         bootstrap = jnp.where(terminated, 0.0, gamma * q[next_cell, goal].max())
         target = reward + bootstrap
@@ -281,13 +286,13 @@ def _episode(
 _COMPILED: dict[tuple, Any] = {}
 
 
-def _cached(key: tuple, build):
+def cached_program(key: tuple, build):
     if key not in _COMPILED:
         _COMPILED[key] = build()
     return _COMPILED[key]
 
 
-def _maze_key(env: Maze) -> tuple:
+def maze_key(env: Maze) -> tuple:
     return (type(env), env.layout, env.cell_px)
 
 
@@ -357,8 +362,8 @@ def _compiled_train(env: Maze, config: QLearningConfig, limit: int, devices: lis
         )
         return jax.jit(sharded)
 
-    key = ("train", _maze_key(env), config, limit, tuple(d.id for d in devices))
-    return _cached(key, build)
+    key = ("train", maze_key(env), config, limit, tuple(d.id for d in devices))
+    return cached_program(key, build)
 
 
 def train_tabular(
@@ -407,7 +412,7 @@ def train_tabular(
     padded_seeds = np.concatenate(
         [seed_values, np.repeat(seed_values[-1:], padded - len(seed_values))]
     ).astype(np.int32)
-    train = _compiled_train(maze, config, _time_limit(params), devices)
+    train = _compiled_train(maze, config, time_limit(params), devices)
     traced_params = jax.tree.map(jnp.asarray, params)
     start = time.perf_counter()
     outputs = jax.device_get(train(jnp.asarray(padded_seeds), traced_params))
@@ -427,179 +432,15 @@ def train_tabular(
     )
 
 
-# --------------------------------------------------------------------------------------------
-# Greedy policies: success over every start (and goal), rollouts for animation
-# --------------------------------------------------------------------------------------------
-
-
-def start_goal_pairs(env: Maze, params: MazeParams) -> np.ndarray:
-    """``int [P, 2]``: every ``(start cell, goal cell)`` the environment's reset can draw.
-
-    Fixed start and goal: the one pair ``(S, G)``. ``random_start``: every start other than
-    ``G``. ``random_goal``: every goal other than ``S`` from ``S``. Both: every ordered pair
-    of distinct free cells.
-    """
-    cells = np.arange(env.num_free_cells)
-    start = int(env.cell_index_map[env.start_cell[1], env.start_cell[0]])
-    goal = int(env.cell_index_map[env.goal_cell[1], env.goal_cell[0]])
-    random_start = bool(np.asarray(params.random_start))
-    random_goal = bool(np.asarray(params.random_goal))
-    goals = cells if random_goal else [goal]
-    starts = cells if random_start else [start]
-    pairs = [(s, g) for g in goals for s in starts if s != g]
-    return np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
-
-
-def next_cell_table(env: Maze) -> np.ndarray:
-    """``int [F, 4]``: the free cell reached by each action from each free cell."""
-    positions = jnp.asarray(env.free_cells)
-    actions = jnp.arange(4)
-    moved = jax.vmap(lambda p: jax.vmap(lambda a: env.next_position(p, a))(actions))(positions)
-    return np.asarray(env.cell_index(moved[..., 0], moved[..., 1]))
-
-
-def greedy_success_of_tables(
-    env: Maze, params: MazeParams, q_tables: Any, pairs: np.ndarray | None = None
-) -> np.ndarray:
-    """``bool [..., P]``: does the greedy policy (``argmax_a``, first on ties) of each table
-    ``q_tables [..., F, F, 4]`` reach the goal within ``max_steps_in_episode`` steps, for
-    every pair of ``pairs [P, 2]`` (default ``start_goal_pairs(env, params)``)?"""
-    pairs = start_goal_pairs(env, params) if pairs is None else np.asarray(pairs)
-    q_tables = np.asarray(q_tables, np.float32)
-    lead = q_tables.shape[:-3]
-    flat = q_tables.reshape((-1, *q_tables.shape[-3:]))
-    if flat.shape[0] == 0 or len(pairs) == 0:
-        return np.zeros((*lead, len(pairs)), bool)
-    limit = _time_limit(params)
-
-    def build():
-        moves = jnp.asarray(next_cell_table(env))
-
-        def success(q, starts, goals):  # [F, F, 4] -> [P]
-            policy = jnp.argmax(q, axis=-1)  # [F, F]: action of (cell, goal)
-
-            def step(carry, _):
-                cell, reached = carry
-                cell = moves[cell, policy[cell, goals]]
-                return (cell, reached | (cell == goals)), None
-
-            init = (starts, jnp.zeros(starts.shape, bool))
-            (_, reached), _ = jax.lax.scan(step, init, None, length=limit)
-            return reached
-
-        return jax.jit(
-            lambda tables, starts, goals: jax.lax.map(
-                lambda q: success(q, starts, goals), tables, batch_size=64
-            )
-        )
-
-    fn = _cached(("greedy_success", _maze_key(env), limit), build)
-    out = fn(flat, jnp.asarray(pairs[:, 0], jnp.int32), jnp.asarray(pairs[:, 1], jnp.int32))
-    return np.asarray(out).reshape((*lead, len(pairs)))
-
-
-def greedy_success(
-    result: TabularResult, env: Any = None, *, over_history: bool = False
-) -> np.ndarray:
-    """Greedy success of every seed's final table, ``bool [S, P]`` (``over_history``: of
-    every history table, ``bool [S, H, P]``), for every pair of ``start_goal_pairs``.
-
-    ``env`` defaults to ``result.env_id`` with the parameters trained on; pass the
-    ``(env, params)`` pair for a custom layout.
-    """
-    if env is None:
-        from jaxdqn.envs import make
-
-        maze, _ = make(result.env_id)
-        params = result.env_params
-    else:
-        _, maze, params = resolve_maze(env)
-    tables = result.q_history if over_history else result.q_table
-    if tables.shape[-3] != maze.num_free_cells:
-        raise ValueError(
-            f"the tables have {tables.shape[-3]} cells but the maze has {maze.num_free_cells}: "
-            "pass the (env, params) pair the result was trained on"
-        )
-    return greedy_success_of_tables(maze, params, tables)
-
-
-def rollout(
-    env: Maze,
-    params: MazeParams,
-    q_table: Any,
-    key: jax.Array,
-    epsilon: float = 0.0,
-) -> tuple[MazeState, int]:
-    """One episode of the ε-greedy policy of ``q_table [F, F, 4]`` from ``env.reset(key)``.
-
-    Returns ``(states, length)``: the states ``[T + 1]`` (leaves stacked on a leading axis)
-    from the reset on, ``T`` the time limit, of which the first ``length + 1`` are the
-    episode (the last one is repeated after it ends). For the trajectory animations
-    (``env.render`` of each state)."""
-    limit = _time_limit(params)
-
-    def build():
-        def run(q_table, key, epsilon, params):
-            _, state = env.reset_env(jax.random.fold_in(key, 0), params)
-
-            def step(carry, t):
-                state, done, length = carry
-                k = jax.random.fold_in(key, t + 1)
-                key_explore, key_random, key_tie, key_env = jax.random.split(k, 4)
-                cell, goal = _state_cells(env, state)
-                greedy = _greedy_with_random_ties(key_tie, q_table[cell, goal])
-                explore = jax.random.uniform(key_explore) < epsilon
-                action = jnp.where(explore, jax.random.randint(key_random, (), 0, 4), greedy)
-                _, next_state, _, terminated, _ = env.step_env(key_env, state, action, params)
-                next_state = jax.tree.map(lambda a, b: jnp.where(done, a, b), state, next_state)
-                length = length + (~done).astype(jnp.int32)
-                done = done | terminated | env.is_truncated(next_state, params)
-                return (next_state, done, length), next_state
-
-            init = (state, jnp.bool_(False), jnp.int32(0))
-            (_, _, length), states = jax.lax.scan(step, init, jnp.arange(limit))
-            states = jax.tree.map(
-                lambda first, rest: jnp.concatenate([first[None], rest]), state, states
-            )
-            return states, length
-
-        return jax.jit(run)
-
-    fn = _cached(("rollout", _maze_key(env), limit), build)
-    states, length = jax.device_get(
-        fn(
-            jnp.asarray(q_table, jnp.float32),
-            key,
-            jnp.float32(epsilon),
-            jax.tree.map(jnp.asarray, params),
-        )
-    )
-    return states, int(length)
-
-
-def state_values(q_tables: Any, goal_cell: int) -> np.ndarray:
-    """``max_a Q(cell, goal_cell, a)``: ``[..., F, F, 4] -> [..., F]``."""
-    return np.asarray(q_tables)[..., :, goal_cell, :].max(axis=-1)
-
-
-def values_on_grid(env: Maze, values: np.ndarray) -> np.ndarray:
-    """Free-cell values ``[..., F]`` on the grid ``[..., height, width]`` (walls ``nan``)."""
-    values = np.asarray(values, np.float64)
-    grid = np.full((*values.shape[:-1], env.height, env.width), np.nan)
-    grid[..., env.free_cells[:, 1], env.free_cells[:, 0]] = values
-    return grid
-
-
 __all__ = [
     "QLearningConfig",
     "TabularResult",
+    "cached_program",
+    "choose_action",
     "epsilon_at",
-    "greedy_success",
-    "greedy_success_of_tables",
-    "next_cell_table",
-    "rollout",
-    "start_goal_pairs",
-    "state_values",
+    "maze_key",
+    "resolve_maze",
+    "state_cells",
+    "time_limit",
     "train_tabular",
-    "values_on_grid",
 ]

@@ -19,6 +19,7 @@ from jaxdqn.agents import tabular
 from jaxdqn.agents.tabular import QLearningConfig, TabularResult
 from jaxdqn.config import DQNConfig
 from jaxdqn.envs import make
+from jaxdqn.experiments import maze_analysis
 from jaxdqn.experiments.outputs import Outputs
 
 DEFAULT_SEEDS = 32
@@ -170,7 +171,7 @@ def trajectory_frames(env, params, result: TabularResult, stages: dict[str, int]
     frames = []
     for name, index in stages.items():
         episode = int(result.history_episodes[index])
-        states, length = tabular.rollout(
+        states, length = maze_analysis.rollout(
             env, params, result.q_history[0, index], key, result.config.epsilon
         )
         images = np.asarray(render(states, jax.tree.map(np.asarray, params)))[: length + 1]
@@ -184,8 +185,8 @@ def value_frames(env, result: TabularResult, goal_cell: int, cell_px: int = 16) 
     """State-value heat maps ``max_a Q(cell, goal, a)`` of seed 0, one per history table."""
     import matplotlib
 
-    values = tabular.state_values(result.q_history[0], goal_cell)  # [H, F]
-    grid = tabular.values_on_grid(env, values)  # [H, height, width]
+    values = maze_analysis.state_values(result.q_history[0], goal_cell)  # [H, F]
+    grid = maze_analysis.values_on_grid(env, values)  # [H, height, width]
     low, high = np.nanmin(grid), np.nanmax(grid)
     scaled = (grid - low) / (high - low) if high > low else np.zeros_like(grid)
     colours = matplotlib.colormaps["viridis"](np.nan_to_num(scaled))[..., :3]
@@ -268,7 +269,7 @@ def _tabular_measures(out: Outputs, setting: str, env, params, config, result, r
     """Greedy success of every recorded table, ``bool [S, H, P]``; appends the setting's
     metrics rows and writes its ``.npz`` and its two GIFs."""
     goal_cell = _goal_cell(env)
-    history_success = tabular.greedy_success(result, (env, params), over_history=True)
+    history_success = maze_analysis.greedy_success(result, (env, params), over_history=True)
     to_success = episodes_to_success(history_success, result.history_episodes)
     final_success = history_success[:, -1].mean(axis=-1)
     tail = max(1, config.episodes // 10)
@@ -293,7 +294,7 @@ def _tabular_measures(out: Outputs, setting: str, env, params, config, result, r
         episode_lengths=result.episode_lengths,
         history_episodes=result.history_episodes,
         history_success_fraction=history_success.mean(axis=-1),
-        history_state_values_goal_G=tabular.state_values(result.q_history, goal_cell),
+        history_state_values_goal_G=maze_analysis.state_values(result.q_history, goal_cell),
         episodes_to_success=to_success,
     )
     stages = {"early": 1, "middle": config.num_history // 2, "final": config.num_history - 1}
@@ -312,7 +313,7 @@ def _dqn_measures(setting: str, env, params, dqn: DQNConfig, dqn_result, rows: l
     n = env.num_free_cells
     q = q_values(dqn_result, all_observations(env).reshape(-1, 4), (env, params))
     q = q.reshape(dqn_result.num_seeds, n, n, 4)
-    dqn_final = tabular.greedy_success_of_tables(env, params, q)  # [S, P]
+    dqn_final = maze_analysis.greedy_success_of_tables(env, params, q)  # [S, P]
     counts = dqn_result.episode_counts
     for i, seed in enumerate(dqn_result.seeds):
         returns = dqn_result.episode_returns[i, : counts[i]]
@@ -392,7 +393,7 @@ def _draw_dqn_values(out: Outputs, dqn_values: dict, envs: dict) -> None:
     fig, axes = plots.figure(width=4.0, ncols=len(dqn_values))
     for ax, (name, values) in zip(axes[0], dqn_values.items(), strict=True):
         env = envs[name][0]
-        grid = tabular.values_on_grid(env, values.mean(axis=0))
+        grid = maze_analysis.values_on_grid(env, values.mean(axis=0))
         image = ax.imshow(grid, cmap="viridis")
         gx, gy = env.goal_cell
         ax.scatter([gx], [gy], marker="s", facecolors="none", edgecolors="red", s=120)
