@@ -77,14 +77,14 @@ def test_a_missing_brax_names_the_extra(monkeypatch):
 
 
 def test_an_error_inside_brax_is_not_blamed_on_options(monkeypatch):
-    from jaxdqn.envs import brax_adapter
+    from jaxdqn.envs import brax_reach
 
     def broken(*args, **kwargs):
         import brax.io.mjcf
 
         return brax.io.mjcf.loads("<mujoco><worldbody><geom type='nonsense'/></worldbody></mujoco>")
 
-    monkeypatch.setattr(brax_adapter.BraxReach, "__init__", broken)
+    monkeypatch.setattr(brax_reach.BraxReach, "__init__", broken)
     with pytest.raises(deps.DependencyError, match=r"(?s)inside brax.*installed: brax \d"):
         jaxdqn.make("BraxReach-v0")
 

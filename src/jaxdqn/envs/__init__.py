@@ -19,8 +19,8 @@ _REGISTRY: dict[str, tuple[str, str, dict[str, Any]]] = {
     "Reach-v0": ("jaxdqn.envs.reach", "Reach", {"image_observation": False}),
     "ReachImage-v0": ("jaxdqn.envs.reach", "Reach", {"image_observation": True}),
     "Acrobot-v1": ("jaxdqn.envs.acrobot", "Acrobot", {}),
-    "BraxReacher-v0": ("jaxdqn.envs.brax_adapter", "BraxReacher", {}),
-    "BraxReach-v0": ("jaxdqn.envs.brax_adapter", "BraxReach", {}),
+    "BraxReacher-v0": ("jaxdqn.envs.brax_reach", "BraxReacher", {}),
+    "BraxReach-v0": ("jaxdqn.envs.brax_reach", "BraxReach", {}),
 }
 
 ENV_IDS: tuple[str, ...] = tuple(_REGISTRY)
