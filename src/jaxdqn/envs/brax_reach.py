@@ -22,7 +22,7 @@ from jaxdqn.envs.brax_adapter import (
     quiet_brax_trace,
 )
 from jaxdqn.envs.core import Box, EnvParams
-from jaxdqn.envs.reach import REWARD_FUNCTIONS, reward_fn_index
+from jaxdqn.envs.reach import REWARD_FUNCTIONS, reward_fn_indices
 
 # ----------------------------------------------------------------- reacher
 
@@ -105,12 +105,7 @@ class BraxReachParams(EnvParams):
 
     def __post_init__(self) -> None:
         # As ReachParams: only Python strings and containers, never traced leaves.
-        reward_fn = self.reward_fn
-        if isinstance(reward_fn, str):
-            object.__setattr__(self, "reward_fn", reward_fn_index(reward_fn))
-        elif isinstance(reward_fn, (list, tuple)):
-            indices = [reward_fn_index(r) if isinstance(r, str) else r for r in reward_fn]
-            object.__setattr__(self, "reward_fn", np.asarray(indices))
+        object.__setattr__(self, "reward_fn", reward_fn_indices(self.reward_fn))
 
 
 #: Joint velocities enter the observation multiplied by this (s/rad).

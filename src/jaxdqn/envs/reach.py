@@ -32,6 +32,17 @@ def reward_fn_index(name: str) -> int:
     return REWARD_FUNCTIONS.index(name)
 
 
+def reward_fn_indices(value: Any) -> Any:
+    """A ``reward_fn`` parameter as indices: a name or a list of names (and indices) is
+    converted; anything else (an index, an array, a tracer JAX rebuilds a dataclass from)
+    passes through untouched."""
+    if isinstance(value, str):
+        return reward_fn_index(value)
+    if isinstance(value, (list, tuple)):
+        return np.asarray([reward_fn_index(r) if isinstance(r, str) else r for r in value])
+    return value
+
+
 @struct.dataclass
 class ReachState(EnvState):
     """``joints`` int32 [n] grid indices; ``target_joints`` int32 [n], the configuration the
@@ -68,12 +79,7 @@ class ReachParams(EnvParams):
     def __post_init__(self) -> None:
         # Only Python containers and strings are converted: this also runs when JAX rebuilds
         # the dataclass from leaves (tracers, sentinels), which must pass through untouched.
-        reward_fn = self.reward_fn
-        if isinstance(reward_fn, str):
-            object.__setattr__(self, "reward_fn", reward_fn_index(reward_fn))
-        elif isinstance(reward_fn, (list, tuple)):
-            indices = [reward_fn_index(r) if isinstance(r, str) else r for r in reward_fn]
-            object.__setattr__(self, "reward_fn", np.asarray(indices))
+        object.__setattr__(self, "reward_fn", reward_fn_indices(self.reward_fn))
         if isinstance(self.link_lengths, (list, tuple)):
             object.__setattr__(self, "link_lengths", np.asarray(self.link_lengths, np.float32))
         if isinstance(self.initial_joints, (list, tuple)):
