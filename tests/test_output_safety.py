@@ -1,7 +1,8 @@
 """A crafted output directory cannot make jaxdqn write or delete a file outside it.
 
-Each test is named after the defect it pins (D1, D2, D18 of the adversarial review): a planted
-link, a crafted ``.jaxdqn-files``, a lock file swapped under a waiting process.
+Each test is named after the defect of the adversarial review it pins (D1, D2, ...): planted
+links, crafted ``.jaxdqn-files``, races with a live run, interrupted swaps, paths that are
+not what they seem.
 """
 
 from __future__ import annotations
@@ -13,7 +14,15 @@ from pathlib import Path
 import pytest
 
 from jaxdqn.cli import main
-from jaxdqn.rundir import OWNED_LIST, DirectoryLock, OutputError, remove_owned
+from jaxdqn.rundir import (
+    OWNED_LIST,
+    DirectoryLock,
+    OutputError,
+    prepare_output,
+    remove_owned,
+    staging_path,
+    write_owned,
+)
 
 
 @pytest.fixture
@@ -94,3 +103,100 @@ def test_d18_a_lock_on_a_file_its_holder_unlinked_is_taken_again(tmp_path, monke
         monkeypatch.undo()
         holder.release()
     assert handed == [stale]
+
+
+def _finished(directory: Path) -> Path:
+    """A directory that looks to jaxdqn like one of its finished runs (no training)."""
+    write_owned(directory, "run.json", b"{}")
+    write_owned(directory, "manifest.json", b"{}")
+    return directory
+
+
+def test_d3_a_second_overwrite_does_not_touch_a_running_replacement(tmp_path):
+    out = _finished(tmp_path / "run")
+    first = prepare_output(out, overwrite=True, resume=False, finished="manifest.json")
+    try:
+        (first.work / "checkpoint").mkdir()
+        write_owned(first.work, "checkpoint/latest.json", b"{}")
+        with pytest.raises(OutputError, match=f"PID {os.getpid()}"):
+            prepare_output(out, overwrite=True, resume=False, finished="manifest.json")
+        assert (first.work / "checkpoint" / "latest.json").exists()
+    finally:
+        first.release()
+
+
+def test_d19_a_live_run_is_not_called_interrupted(tmp_path):
+    out = tmp_path / "run"
+    write_owned(out, "run.json", b"{}")  # an unfinished run ...
+    holder = DirectoryLock(out)
+    holder.acquire()  # ... that a live process is writing
+    try:
+        with pytest.raises(OutputError, match="being written by another jaxdqn process"):
+            prepare_output(out, overwrite=False, resume=False, finished="manifest.json")
+    finally:
+        holder.release()
+
+
+def test_d20_the_swap_is_one_atomic_exchange(tmp_path, monkeypatch):
+    out = _finished(tmp_path / "run")
+    output = prepare_output(out, overwrite=True, resume=False, finished="manifest.json")
+    write_owned(output.work, "run.json", b'{"new": true}')
+    write_owned(output.work, "manifest.json", b"{}")
+
+    def no_rename(*args):
+        raise AssertionError("the swap fell back to two renames")
+
+    monkeypatch.setattr(os, "rename", no_rename)
+    assert output.commit() == []
+    output.release()
+    assert json.loads((out / "run.json").read_text()) == {"new": True}
+    assert not staging_path(out).exists() and not (out / ".jaxdqn.lock").exists()
+
+
+def test_d5_an_old_run_left_aside_by_an_interrupted_swap_is_put_back(tmp_path, capsys):
+    out = _finished(tmp_path / "run")
+    os.rename(out, tmp_path / ".run.jaxdqn-old")  # interrupted between the two renames
+    with pytest.raises(OutputError, match="finished run"):
+        prepare_output(out, overwrite=False, resume=False, finished="manifest.json")
+    assert (out / "manifest.json").exists() and "restored" in capsys.readouterr().out
+
+
+def test_d6_overwrite_through_a_linked_out_replaces_the_folder(tmp_path, capsys):
+    real = _finished(tmp_path / "real")
+    link = tmp_path / "link"
+    link.symlink_to(real, target_is_directory=True)
+    for _ in range(2):
+        output = prepare_output(link, overwrite=True, resume=False, finished="manifest.json")
+        assert output.target == real
+        write_owned(output.work, "manifest.json", b"{}")
+        output.commit()
+        output.release()
+    assert link.is_symlink() and (link / "manifest.json").exists()
+    assert not staging_path(real).exists()
+
+
+def test_d7_overwrite_of_the_working_directory_is_refused_before_work(tmp_path, monkeypatch):
+    run = _finished(tmp_path / "run")
+    monkeypatch.chdir(run)
+    with pytest.raises(OutputError, match="inside it"):
+        prepare_output(".", overwrite=True, resume=False, finished="manifest.json")
+    assert not staging_path(run).exists()
+
+
+def test_d8_a_gymnasium_env_without_time_limit_is_refused_before_training(tmp_path, capsys):
+    import gymnasium
+
+    gymnasium.register("jaxdqn_test/NoLimit-v0", "gymnasium.envs.classic_control:CartPoleEnv")
+    out = tmp_path / "run"
+    assert main(["train", "--env", "gymnasium:jaxdqn_test/NoLimit-v0", "--out", str(out)]) == 2
+    assert "no time limit" in capsys.readouterr().err and not out.exists()
+
+
+@pytest.mark.parametrize("name", ["manifest.json", "learning_curve.png"])
+def test_d17_plot_never_writes_over_a_run_file(tmp_path, name, capsys):
+    run = _finished(tmp_path / "run")
+    write_owned(run, "learning_curve.png", b"\x89PNG\r\n\x1a\n")
+    before = (run / name).read_bytes()
+    assert main(["plot", str(run), "--out", str(run / name)]) == 2
+    assert (run / name).read_bytes() == before
+    assert str(run / name) in capsys.readouterr().err

@@ -313,7 +313,12 @@ def _resolve_env(args: argparse.Namespace) -> Any:
         from jaxdqn.envs.from_gymnasium import inspect_env
 
         spec = (args.env, kwargs)
-        inspect_env(spec)
+        if inspect_env(spec).time_limit is None:  # refused now, not after the training
+            raise ValueError(
+                f"--env {args.env}: has no time limit, and jaxdqn train evaluates the final "
+                "networks to the end of an episode; pass one with --env-arg "
+                "max_episode_steps=N"
+            )
         return spec
     return jaxdqn.make(args.env, **kwargs)
 
@@ -347,12 +352,18 @@ def _train(args: argparse.Namespace) -> int:
     try:
         return _train_into(args, config, env, output, writer)
     except KeyboardInterrupt:
-        kept = (
-            f"the finished run in {out} is unchanged; continue the replacement with "
-            "--overwrite --resume"
-            if output.staged
-            else "continue with the same command and --resume"
-        )
+        if _host_stepped(env):
+            kept = (
+                "a Gymnasium run keeps no checkpoint (its environments' state lives in Python "
+                "objects), so it cannot be resumed: start it again with --overwrite"
+            )
+        elif output.staged:
+            kept = (
+                f"the finished run in {out} is unchanged; continue the replacement with "
+                "--overwrite --resume"
+            )
+        else:
+            kept = "continue with the same command and --resume"
         print(f"jaxdqn: interrupted; {kept}", file=sys.stderr)
         return 130
     except (ValueError, MemoryError) as error:
@@ -365,6 +376,11 @@ def _train(args: argparse.Namespace) -> int:
         return 2
     finally:
         output.release()
+
+
+def _host_stepped(env: Any) -> bool:
+    """A Gymnasium spec (``_resolve_env`` gives it as an ``(id, kwargs)`` pair)."""
+    return isinstance(env, tuple) and isinstance(env[0], str)
 
 
 def _start_jax(args: argparse.Namespace) -> None:
@@ -397,7 +413,7 @@ def _train_into(args: argparse.Namespace, config: DQNConfig, env: Any, output, w
     from jaxdqn.rundir import record
 
     # A Gymnasium environment's state lives on the host in Python objects: no checkpoints.
-    host_stepped = isinstance(env, tuple) and isinstance(env[0], str)
+    host_stepped = _host_stepped(env)
     checkpoint_dir = output.work / "checkpoint"
     if writer:
         record(output.work, ["checkpoint/"])
@@ -459,11 +475,11 @@ def _printable(text: str) -> str:
 def _plot(args: argparse.Namespace) -> int:
     from jaxdqn.results import TrainResult
     from jaxdqn.run_files import learning_curve_png
-    from jaxdqn.rundir import OutputError, atomic_write, check_writable_path
+    from jaxdqn.rundir import OutputError, atomic_write, check_figure_path
 
     try:
         out = Path(args.out)
-        check_writable_path(out.parent, "--out")
+        check_figure_path(out)
         runs = {str(Path(d)): TrainResult.load(d) for d in args.directories}
         data = learning_curve_png(runs)
     except (ValueError, OutputError, ImportError) as error:

@@ -10,6 +10,7 @@ held with ``flock`` for the whole run, keeps a second process out.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import dataclasses
 import errno
 import fcntl
@@ -210,6 +211,27 @@ def check_writable_path(path: Path, what: str) -> None:
         raise OutputError(f"{what} {path}: {parent} is not writable")
 
 
+def check_figure_path(path: Path) -> None:
+    """Refuse a ``jaxdqn plot --out`` that could destroy something: it must name a ``.png``;
+    an existing one must be a PNG file, not a link, and not a file of a jaxdqn directory (a
+    run's own ``learning_curve.png`` is the run's)."""
+    if path.suffix.lower() != ".png":
+        raise OutputError(f"--out {path}: must name a .png file")
+    check_writable_path(path.parent, "--out")
+    if path.is_symlink():
+        raise OutputError(f"--out {path}: is a link; jaxdqn does not write through links")
+    if path.exists():
+        if not path.is_file():
+            raise OutputError(f"--out {path}: exists and is not a file")
+        with open(path, "rb") as handle:
+            if handle.read(8) != b"\x89PNG\r\n\x1a\n":
+                raise OutputError(
+                    f"--out {path}: exists and is not a PNG; jaxdqn replaces no other file"
+                )
+    if path.parent.is_dir() and path.name in owned_paths(path.parent):
+        raise OutputError(f"--out {path}: belongs to the jaxdqn run in {path.parent}")
+
+
 # --------------------------------------------------------------------------------------------
 # Locking
 # --------------------------------------------------------------------------------------------
@@ -266,6 +288,24 @@ class DirectoryLock:
         self.fd = None
 
 
+def lock_holder(directory: Path) -> str | None:
+    """The PID written in ``directory``'s lock if a live process holds it, else None. Only
+    reads: a probe taken before anything in the directory is looked at or removed."""
+    try:
+        fd = os.open(directory / LOCK_NAME, os.O_RDONLY | os.O_NOFOLLOW | os.O_CLOEXEC)
+    except OSError:
+        return None  # no lock file (a link under its name is refused as a foreign entry)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+        except BlockingIOError:
+            return os.read(fd, 64).decode(errors="replace").strip() or "unknown"
+        fcntl.flock(fd, fcntl.LOCK_UN)
+        return None
+    finally:
+        os.close(fd)
+
+
 def _same_file(fd: int, path: Path) -> bool:
     try:
         named = os.lstat(path)
@@ -278,6 +318,22 @@ def _same_file(fd: int, path: Path) -> bool:
 # --------------------------------------------------------------------------------------------
 # Planning a run's output
 # --------------------------------------------------------------------------------------------
+
+
+def _exchange(a: Path, b: Path) -> bool:
+    """Swap two directories atomically with Linux's ``renameat2(RENAME_EXCHANGE)``; False
+    where the C library or the file system does not offer it (then two renames are used)."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    renameat2 = getattr(libc, "renameat2", None)
+    if renameat2 is None:
+        return False
+    at_fdcwd, rename_exchange = -100, 2
+    if renameat2(at_fdcwd, os.fsencode(a), at_fdcwd, os.fsencode(b), rename_exchange) == 0:
+        return True
+    code = ctypes.get_errno()
+    if code in (errno.ENOSYS, errno.EINVAL, errno.EOPNOTSUPP):
+        return False
+    raise OSError(code, os.strerror(code), str(a), None, str(b))
 
 
 def staging_path(out: Path) -> Path:
@@ -305,18 +361,28 @@ class RunOutput:
 
     def commit(self) -> list[str]:
         """Put a staged replacement in place of the old run, then delete the old run's files.
-        Returns paths the old directory still holds (files jaxdqn did not write)."""
+        Returns paths the old directory still holds (files jaxdqn did not write).
+
+        Where the OS can (Linux ``renameat2(RENAME_EXCHANGE)``) the two directories trade
+        places in one atomic step: a reader sees the old run or the new one, never neither."""
         if not self.staged:
             return []
-        old = self.old_path
-        if old.exists():
-            if foreign_entries(old):
-                raise OutputError(f"{old}: left by an earlier replacement, holds other files")
-            remove_owned(old)
-        if self.target.exists():
-            os.rename(self.target, old)
-        os.rename(self.work, self.target)
-        self.work = self.target
+        staged, target = self.work, self.target
+        if target.exists() and _exchange(staged, target):
+            old = staged  # the staging path now holds the old run
+        else:
+            old = self.old_path
+            if old.exists():
+                if foreign_entries(old):
+                    raise OutputError(f"{old}: left by an earlier replacement, holds other files")
+                remove_owned(old)
+            if target.exists():
+                os.rename(target, old)
+            os.rename(staged, target)
+        moved = {staged: target, target: old}
+        for held in self.locks:  # each lock file moved with its directory
+            held.path = moved.get(held.path.parent, held.path.parent) / LOCK_NAME
+        self.work = target
         return remove_owned(old) if old.exists() else []
 
     def discard(self) -> None:
@@ -348,9 +414,17 @@ def prepare_output(
       ``overwrite`` with ``resume`` continues an interrupted replacement;
     - a directory jaxdqn did not write is refused, naming what is in it.
     """
-    out = Path(out)
+    out = _absolute(Path(out))
     check_writable_path(out, "--out")
     staging = staging_path(out)
+    for directory in (out, staging):  # a live run first: never "interrupted", never wiped
+        holder = lock_holder(directory) if directory.is_dir() else None
+        if holder is not None:
+            raise OutputError(
+                f"--out {out} is being written by another jaxdqn process (PID {holder}); "
+                "wait for it or choose another directory"
+            )
+    _recover_interrupted_swap(out)
     content = _content(out)
     if content is not None and not owned_paths(out):
         raise OutputError(
@@ -378,6 +452,11 @@ def prepare_output(
                     "none); drop --resume to replace the run, or --overwrite to continue it"
                 )
             return _locked(RunOutput(out, staging, resume=True), lock, out)
+        if Path.cwd().resolve().is_relative_to(out.resolve()):
+            raise OutputError(
+                f"--out {out}: replacing a run swaps its directory, and this process is "
+                "inside it; run from its parent (e.g. cd .. and pass the directory's name)"
+            )
         if staged_content is not None:
             remove_owned(staging)
         staging.mkdir(parents=True, exist_ok=True)
@@ -395,6 +474,21 @@ def prepare_output(
             "--overwrite to replace it"
         )
     return _locked(RunOutput(out, out, resume=True), lock)
+
+
+def _absolute(out: Path) -> Path:
+    """``out`` as an absolute path, through a link the user named (``--out`` a link to a
+    folder): the swap then replaces the folder, and the link keeps pointing at the new run."""
+    return Path(os.path.realpath(out)) if out.is_symlink() else Path(os.path.abspath(out))
+
+
+def _recover_interrupted_swap(out: Path) -> None:
+    """Put back a finished run that an interrupt left aside between the swap's two renames
+    (where the atomic exchange is not available): ``.NAME.jaxdqn-old`` without ``NAME``."""
+    old = out.parent / f".{out.name}.jaxdqn-old"
+    if old.is_dir() and not old.is_symlink() and not out.exists() and owned_paths(old):
+        os.rename(old, out)
+        print(f"jaxdqn: {out} restored from {old}, where an interrupted replacement left it")
 
 
 def _content(directory: Path) -> list[str] | None:
