@@ -200,3 +200,111 @@ def test_d17_plot_never_writes_over_a_run_file(tmp_path, name, capsys):
     assert main(["plot", str(run), "--out", str(run / name)]) == 2
     assert (run / name).read_bytes() == before
     assert str(run / name) in capsys.readouterr().err
+
+
+def test_d15_a_gymnasium_run_refuses_resume_and_says_why(tmp_path, capsys):
+    out = tmp_path / "run"
+    write_owned(out, "run.json", b"{}")  # an interrupted run
+    argv = ["train", "--env", "gymnasium:CartPole-v1", "--out", str(out), "--resume"]
+    assert main([*argv, "--total-timesteps", "400", "--quiet"]) == 2
+    assert "Python objects" in capsys.readouterr().err
+    assert (out / "run.json").exists()
+
+
+# --------------------------------------------------------------------------------------------
+# A saved run is untrusted input: a malformed file is a ValueError naming it (D11, D26).
+# --------------------------------------------------------------------------------------------
+
+SAVED = Path(__file__).parent / "data" / "run_before_redesign"
+
+
+def _tampered(tmp_path: Path, name: str, data: bytes) -> Path:
+    """A copy of a committed saved run with ``name`` replaced and the manifest re-hashed, so
+    that only the content check can catch it."""
+    import hashlib
+    import shutil
+
+    run = tmp_path / "run"
+    shutil.copytree(SAVED, run)
+    (run / name).write_bytes(data)
+    manifest = json.loads((run / "manifest.json").read_text())
+    manifest[name] = hashlib.sha256(data).hexdigest()
+    (run / "manifest.json").write_text(json.dumps(manifest))
+    return run
+
+
+def _run_json(**changes) -> bytes:
+    run = json.loads((SAVED / "run.json").read_text())
+    run.update(changes)
+    return json.dumps({k: v for k, v in run.items() if v is not ...}).encode()
+
+
+def _npz(**changes) -> bytes:
+    import io
+
+    import numpy as np
+
+    with np.load(SAVED / "metrics.npz") as npz:
+        arrays = {k: npz[k] for k in npz.files} | changes
+    buffer = io.BytesIO()
+    np.savez(buffer, **arrays)
+    return buffer.getvalue()
+
+
+MALFORMED = {
+    "d11-run-json-a-list": ("run.json", lambda: b"[1, 2]", "not an object"),
+    "d11-no-config": ("run.json", lambda: _run_json(config=...), "config"),
+    "d11-wall-time-a-list": ("run.json", lambda: _run_json(wall_time=[]), "wall_time"),
+    "d11-deep-nesting": ("run.json", lambda: b"[" * 200_000 + b"]" * 200_000, "nested"),
+    "d26-config-decode-names-the-file": (
+        "run.json",
+        lambda: _run_json(config={"gamma": "high"}),
+        "run.json: config",
+    ),
+    "d11-npz-rows-not-per-seed": (
+        "metrics.npz",
+        lambda: _npz(diverged=__import__("numpy").zeros(7, bool)),
+        "one row per seed",
+    ),
+    "d26-seed-beyond-int32": (
+        "metrics.npz",
+        lambda: _npz(seeds=__import__("numpy").array([0, 2**31], __import__("numpy").int64)),
+        r"\[0, 2\*\*31\)",
+    ),
+}
+
+
+@pytest.mark.parametrize(("name", "make", "message"), MALFORMED.values(), ids=MALFORMED.keys())
+def test_a_malformed_saved_run_is_refused_naming_the_file(tmp_path, name, make, message):
+    from jaxdqn import TrainResult
+
+    run = _tampered(tmp_path, name, make())
+    with pytest.raises(ValueError, match=message) as raised:
+        TrainResult.load(run)
+    assert name in str(raised.value)
+
+
+def test_d10_a_zip_bomb_npz_is_refused_before_it_unpacks(tmp_path):
+    import io
+    import zipfile
+
+    from jaxdqn import TrainResult
+
+    buffer = io.BytesIO()
+    with zipfile.ZipFile(buffer, "w", zipfile.ZIP_DEFLATED) as archive:
+        archive.writestr("seeds.npy", b"\0" * 50_000_000)  # 50 MB of zeros, a few kB packed
+    run = _tampered(tmp_path, "metrics.npz", buffer.getvalue())
+    with pytest.raises(ValueError, match="would unpack to 50,000,000 bytes"):
+        TrainResult.load(run)
+
+
+def test_d10_show_reads_no_array(tmp_path, capsys):
+    run = _tampered(tmp_path, "metrics.npz", b"not even a zip file")
+    (run / "summary.md").write_text("# a summary\n")
+    import hashlib
+
+    manifest = json.loads((run / "manifest.json").read_text())
+    manifest["summary.md"] = hashlib.sha256(b"# a summary\n").hexdigest()
+    (run / "manifest.json").write_text(json.dumps(manifest))
+    assert main(["show", str(run)]) == 0
+    assert "# a summary" in capsys.readouterr().out

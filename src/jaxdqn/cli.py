@@ -212,8 +212,7 @@ def _add_config_fields(train: argparse.ArgumentParser) -> None:
             dest=f"config_{field.name}",
             type=_field_parser(field, default),
             default=None,
-            choices=CHOICES.get(field.name),
-            metavar=field.name.upper(),
+            metavar="|".join(CHOICES[field.name]) if field.name in CHOICES else field.name.upper(),
             help=f"{FIELD_HELP[field.name]} (default {shown})".replace("%", "%%"),
         )
 
@@ -454,11 +453,11 @@ def _train_into(args: argparse.Namespace, config: DQNConfig, env: Any, output, w
 
 
 def _show(args: argparse.Namespace) -> int:
-    from jaxdqn.results import TrainResult, verified_file
+    from jaxdqn.results import check_saved_run, verified_file
 
     directory = Path(args.directory)
     try:
-        TrainResult.load(directory)
+        check_saved_run(directory)  # the manifest and run.json: no array is loaded
         text = verified_file(directory, "summary.md").decode("utf-8", errors="replace")
     except ValueError as error:
         print(f"jaxdqn: {error}", file=sys.stderr)

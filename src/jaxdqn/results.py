@@ -189,12 +189,15 @@ class TrainResult:
                     f"{path}: truncated or modified (SHA-256 differs from the manifest)"
                 )
             contents[name] = data
-        run = _parse_json(directory / "run.json", contents["run.json"])
+        run = _checked_run(
+            directory / "run.json", _parse_json(directory / "run.json", contents["run.json"])
+        )
         if run.get("format_version") != FORMAT_VERSION:
             raise ValueError(
                 f"{directory / 'run.json'}: format_version {run.get('format_version')!r}, "
                 f"expected {FORMAT_VERSION}"
             )
+        _check_npz_sizes(directory / "metrics.npz", contents["metrics.npz"])
         try:
             with np.load(io.BytesIO(contents["metrics.npz"]), allow_pickle=False) as npz:
                 arrays = {k: npz[k] for k in npz.files}
@@ -216,12 +219,14 @@ class TrainResult:
         env = run.get("env")
         if env is not None and not isinstance(env, dict):
             raise ValueError(f"{directory / 'run.json'}: env {env!r} is not a record")
-        missing = [n for n in _ARRAY_FIELDS if n not in arrays]
-        if missing:
-            raise ValueError(f"{directory / 'metrics.npz'}: lacks {', '.join(missing)}")
+        _check_arrays(directory / "metrics.npz", arrays, run.get("hyperparams", []), params)
+        try:
+            config = DQNConfig.from_dict(run["config"])
+        except (TypeError, ValueError) as error:
+            raise ValueError(f"{directory / 'run.json'}: config: {error}") from None
         return cls(
             env_id=run["env_id"],
-            config=DQNConfig.from_dict(run["config"]),
+            config=config,
             params=params,
             hyperparams={k: arrays[f"hyper_{k}"] for k in run.get("hyperparams", [])},
             wall_time=float(run.get("wall_time", float("nan"))),
@@ -253,6 +258,88 @@ def _to_numpy(tree: Any) -> Any:
     return jax.tree.map(np.asarray, tree)
 
 
+def _check_npz_sizes(path: Path, data: bytes) -> None:
+    """jaxdqn writes its ``.npz`` files uncompressed: a member that would unpack to more bytes
+    than the whole file holds (a zip bomb) is refused before anything is allocated."""
+    import zipfile
+
+    try:
+        with zipfile.ZipFile(io.BytesIO(data)) as archive:
+            members = archive.infolist()
+    except zipfile.BadZipFile as error:
+        raise ValueError(f"{path}: unreadable ({error})") from error
+    for member in members:
+        if member.file_size > len(data):
+            raise ValueError(
+                f"{path}: {member.filename} would unpack to {member.file_size:,} bytes, more "
+                f"than the file's {len(data):,}: not an array file jaxdqn wrote"
+            )
+
+
+def check_saved_run(directory: str | os.PathLike) -> None:
+    """That ``directory`` holds a jaxdqn run, from its manifest and ``run.json`` alone (no
+    array is read): what ``jaxdqn show`` needs before it prints the summary."""
+    directory = Path(directory)
+    run = _checked_run(
+        directory / "run.json",
+        _parse_json(directory / "run.json", verified_file(directory, "run.json")),
+    )
+    if run.get("format_version") != FORMAT_VERSION:
+        raise ValueError(
+            f"{directory / 'run.json'}: format_version {run.get('format_version')!r}, "
+            f"expected {FORMAT_VERSION}"
+        )
+
+
+def _checked_run(path: Path, run: Any) -> dict[str, Any]:
+    """``run.json`` as untrusted input: every field ``load`` reads has the type it needs."""
+    if not isinstance(run, dict):
+        raise ValueError(f"{path}: not an object")
+    for key, kind in (("env_id", str), ("config", dict)):
+        if not isinstance(run.get(key), kind):
+            raise ValueError(f"{path}: {key} is {run.get(key)!r}, not a {kind.__name__}")
+    hyper = run.get("hyperparams", [])
+    if not isinstance(hyper, list) or not all(isinstance(k, str) for k in hyper):
+        raise ValueError(f"{path}: hyperparams is {hyper!r}, not a list of names")
+    wall = run.get("wall_time", 0.0)
+    if isinstance(wall, bool) or not isinstance(wall, int | float):
+        raise ValueError(f"{path}: wall_time is {wall!r}, not a number")
+    return run
+
+
+# Arrays that are not per seed: the step of each log bin and of each evaluation.
+_SHARED_ARRAYS = ("log_steps", "eval_steps")
+
+
+def _check_arrays(path: Path, arrays: dict, hyper: list[str], params: Any) -> None:
+    """Every per-seed array (and parameter leaf) has one row per seed, and the seeds are the
+    ints a run can have: refused naming the file, before anything uses them."""
+    import jax
+
+    missing = [n for n in _ARRAY_FIELDS if n not in arrays]
+    missing += [f"hyper_{k}" for k in hyper if f"hyper_{k}" not in arrays]
+    if missing:
+        raise ValueError(f"{path}: lacks {', '.join(missing)}")
+    seeds = arrays["seeds"]
+    if seeds.ndim != 1 or seeds.dtype.kind not in "iu" or not seeds.size:
+        raise ValueError(f"{path}: seeds {seeds.dtype}{list(seeds.shape)} is not a list of ints")
+    if seeds.min() < 0 or seeds.max() >= 2**31:
+        raise ValueError(f"{path}: seeds must lie in [0, 2**31), got {seeds.min()}..{seeds.max()}")
+    per_seed = [n for n in _ARRAY_FIELDS if n not in _SHARED_ARRAYS] + [f"hyper_{k}" for k in hyper]
+    for name in per_seed:
+        if arrays[name].ndim < 1 or arrays[name].shape[0] != seeds.size:
+            raise ValueError(
+                f"{path}: {name} has shape {list(arrays[name].shape)}, not one row per seed "
+                f"({seeds.size})"
+            )
+    for leaf in jax.tree.leaves(params):
+        if np.ndim(leaf) < 1 or np.shape(leaf)[0] != seeds.size:
+            raise ValueError(
+                f"{path.parent / 'params.msgpack'}: a parameter of shape {list(np.shape(leaf))} "
+                f"has no row per seed ({seeds.size})"
+            )
+
+
 def _read_json(path: Path) -> Any:
     if not path.is_file():
         raise ValueError(f"{path}: missing; not a saved jaxdqn run")
@@ -264,6 +351,8 @@ def _parse_json(path: Path, data: bytes) -> Any:
         return json.loads(data)
     except (json.JSONDecodeError, UnicodeDecodeError) as error:
         raise ValueError(f"{path}: not valid JSON ({error})") from error
+    except RecursionError:
+        raise ValueError(f"{path}: nested too deeply to be a jaxdqn file") from None
 
 
 def library_versions() -> dict[str, str]:
