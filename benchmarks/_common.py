@@ -6,12 +6,14 @@ path). Importing it imports jaxdqn, so JAX starts with one CPU device per core.
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import platform
 import resource
 import shlex
 import sys
+import time
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -99,3 +101,54 @@ def write_json(path: str | None, data: dict[str, Any]) -> None:
     Path(path).parent.mkdir(parents=True, exist_ok=True)
     Path(path).write_text(json.dumps(data, indent=2, default=float) + "\n")
     print(f"wrote {path}")
+
+
+@dataclasses.dataclass(frozen=True)
+class TimedTrain:
+    """One ``jaxdqn.train`` call, timed after its first chunk, which holds the compilation and
+    the ``learning_starts`` warm-up without updates."""
+
+    result: Any
+    total_s: float  # the whole call, compilation included
+    first_chunk_s: float
+    timed_steps: int  # environment steps after the first chunk, summed over the seeds
+    timed_s: float
+    timed_cpu_s: float
+
+    @property
+    def steps_per_s(self) -> float:
+        return self.timed_steps / self.timed_s if self.timed_s > 0 else float("nan")
+
+    @property
+    def steps_per_cpu_s(self) -> float:
+        return self.timed_steps / self.timed_cpu_s if self.timed_cpu_s > 0 else float("nan")
+
+    @property
+    def cpu_percent(self) -> float:
+        return 100 * self.timed_cpu_s / self.timed_s if self.timed_s > 0 else float("nan")
+
+
+def timed_train(config: Any, env: Any, seeds: int) -> TimedTrain:
+    """``jaxdqn.train(config, env, seeds)`` in chunks of a twentieth of the run (at least
+    ``learning_starts``), with the wall and CPU time at the end of every chunk."""
+    chunk = max(config.learning_starts, config.total_timesteps // 20)
+    marks: list[tuple[int, float, float]] = []
+    start = time.perf_counter()
+    result = jaxdqn.train(
+        config,
+        env,
+        seeds=seeds,
+        progress=False,
+        chunk_steps=chunk,
+        callback=lambda step: marks.append((step, time.perf_counter(), cpu_seconds())),
+    )
+    total = time.perf_counter() - start
+    (step0, time0, cpu0), (step1, time1, cpu1) = marks[0], marks[-1]
+    return TimedTrain(
+        result=result,
+        total_s=total,
+        first_chunk_s=time0 - start,
+        timed_steps=(step1 - step0) * seeds,
+        timed_s=time1 - time0,
+        timed_cpu_s=cpu1 - cpu0,
+    )

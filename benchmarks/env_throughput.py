@@ -26,21 +26,19 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
-import platform
 import random
 import statistics
 import sys
 import time
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
-from importlib import metadata
 from typing import Any
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
+import _common
 import jaxdqn
 
 DEFAULT_BATCHES = (1, 64, 1024, 8192)
@@ -267,32 +265,6 @@ def bench_odeint_tank(steps: int, repeats: int) -> Result:
     )
 
 
-def machine_info() -> dict[str, Any]:
-    def version(package: str) -> str:
-        try:
-            return metadata.version(package)
-        except metadata.PackageNotFoundError:
-            return "not installed"
-
-    return {
-        "cpu_count": os.cpu_count(),
-        "affinity_cpus": len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else None,
-        "platform": platform.platform(),
-        "processor": platform.processor() or platform.machine(),
-        "python": sys.version.split()[0],
-        "jax_backend": jax.default_backend(),
-        "jax_devices": [str(d) for d in jax.devices()],
-        # jaxdqn asks for one CPU device per core on import; one computation runs on one.
-        "jaxdqn_devices": (
-            jaxdqn.device_status()["reason"] if hasattr(jaxdqn, "device_status") else "n/a"
-        ),
-        **{
-            package: version(package)
-            for package in ("jax", "jaxlib", "gymnax", "gymnasium", "numpy", "scipy")
-        },
-    }
-
-
 def ratios(results: list[Result]) -> list[tuple[str, int, float]]:
     """``(label, batch, ratio of best steps/s)`` for the comparisons the brief asks for."""
     best = {(r.env, r.implementation, r.batch): r.best_steps_per_s for r in results}
@@ -369,7 +341,7 @@ def main(argv: list[str] | None = None) -> int:
     if unknown:
         parser.error(f"unknown --envs {unknown}; valid ids: {', '.join(jaxdqn.ENV_IDS)}")
 
-    info = machine_info()
+    info = _common.machine_info(extra_packages=("gymnax", "gymnasium", "scipy"))
     print("machine: " + ", ".join(f"{k}={v}" for k, v in info.items()))
     print(f"batches={batches} steps={steps or 'auto'} repeats={repeats}", flush=True)
     if args.quick:

@@ -393,32 +393,19 @@ class TrainRow:
 def run_training(env_id: str, seeds: int, steps: int) -> TrainRow:
     config = CONFIG.replace(total_timesteps=steps)
     env = jaxdqn.make(env_id, image_size=IMAGE_SIZE) if env_id == "ReachImage-v0" else env_id
-    chunk = max(config.learning_starts, steps // 20)
-    marks: list[tuple[int, float, float]] = []
-    start = time.perf_counter()
-    jaxdqn.train(
-        config,
-        env,
-        seeds=seeds,
-        progress=False,
-        chunk_steps=chunk,
-        callback=lambda step: marks.append((step, time.perf_counter(), _common.cpu_seconds())),
-    )
-    total = time.perf_counter() - start
-    (step0, time0, cpu0), (step1, time1, cpu1) = marks[0], marks[-1]
-    timed = (step1 - step0) * seeds
+    run = _common.timed_train(config, env, seeds)
     groups = -(-seeds // config.seed_group_size)
     return TrainRow(
         env=env_id,
         seeds=seeds,
         steps_per_seed=steps,
         devices=min(len(jax.devices()), groups),
-        timed_steps=timed,
-        timed_s=time1 - time0,
-        steps_per_s=timed / (time1 - time0),
-        steps_per_cpu_s=timed / (cpu1 - cpu0),
-        first_chunk_s=time0 - start,
-        total_s=total,
+        timed_steps=run.timed_steps,
+        timed_s=run.timed_s,
+        steps_per_s=run.steps_per_s,
+        steps_per_cpu_s=run.steps_per_cpu_s,
+        first_chunk_s=run.first_chunk_s,
+        total_s=run.total_s,
     )
 
 

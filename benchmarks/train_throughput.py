@@ -53,7 +53,6 @@ import jax.numpy as jnp
 import numpy as np
 
 import _common
-import jaxdqn
 from jaxdqn import DQNConfig
 from jaxdqn.agents.buffer import Batch
 from jaxdqn.agents.dqn import make_optimizer
@@ -127,22 +126,7 @@ def run_training(
     fields = {"train_freq": train_freq, **(setting or {})}
     config = DQNConfig(total_timesteps=steps, seed_group_size=group, **fields)
     env = make_env(env_name)
-    # The first chunk (excluded from the rate) holds the compile and the learning_starts
-    # warm-up without updates.
-    chunk = max(config.learning_starts, steps // 20)
-    marks: list[tuple[int, float, float]] = []
-    start = time.perf_counter()
-    result = jaxdqn.train(
-        config,
-        env,
-        seeds=seeds,
-        progress=False,
-        chunk_steps=chunk,
-        callback=lambda step: marks.append((step, time.perf_counter(), _common.cpu_seconds())),
-    )
-    total = time.perf_counter() - start
-    (step0, time0, cpu0), (step1, time1, cpu1) = marks[0], marks[-1]
-    timed_steps = (step1 - step0) * seeds
+    run = _common.timed_train(config, env, seeds)
     _, environment, env_params = resolve_env(env)
     plan = make_plan(config, environment, env_params)
     num_groups = -(-seeds // group)
@@ -154,17 +138,17 @@ def run_training(
         train_freq=train_freq,
         steps_per_seed=steps,
         devices=min(len(jax.devices()), num_groups),
-        timed_steps=timed_steps,
-        timed_s=time1 - time0,
-        steps_per_s=timed_steps / (time1 - time0) if time1 > time0 else float("nan"),
-        cpu_percent=100 * (cpu1 - cpu0) / (time1 - time0) if time1 > time0 else float("nan"),
-        steps_per_cpu_s=timed_steps / (cpu1 - cpu0) if cpu1 > cpu0 else float("nan"),
-        first_chunk_s=time0 - start,
-        total_s=total,
+        timed_steps=run.timed_steps,
+        timed_s=run.timed_s,
+        steps_per_s=run.steps_per_s,
+        cpu_percent=run.cpu_percent,
+        steps_per_cpu_s=run.steps_per_cpu_s,
+        first_chunk_s=run.first_chunk_s,
+        total_s=run.total_s,
         est_mib_per_seed=seed_state_bytes(plan, env_params)[0] / 2**20,
         peak_rss_mib=_common.peak_rss_mib(),
     )
-    del result
+    del run
     return row, config, plan
 
 

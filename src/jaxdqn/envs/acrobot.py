@@ -98,7 +98,7 @@ class Acrobot(Environment[AcrobotState, AcrobotParams]):
     when JAX's x64 mode is on (``with jax.enable_x64(True):``; the reset then draws a float64
     state, and the observation is still float32). Gymnasium integrates in float64, and at high
     joint velocities its single RK4 step over ``dt = 0.2`` is badly conditioned: a rounding of
-    1e-7 inside the step can move the next velocity by 1e-3. So (``tests/test_acrobot.py``
+    1e-7 inside the step can move the next velocity by 1e-3. So (``tests/envs/test_acrobot.py``
     checks each):
 
     - in float64 the observations match Gymnasium's to 1e-5 on every state;

@@ -1,6 +1,6 @@
 """Acrobot both ways: Gymnasium's ``Acrobot-v1`` stepped on the host against jaxdqn's pure-JAX
 port, same config, same seeds (``docs/seed-systems.md`` §5, and the seed-consistency study of
-§4). The two are the same dynamics (``tests/test_acrobot.py`` checks the step to 1e-5) but not
+§4). The two are the same dynamics (``tests/envs/test_acrobot.py`` checks the step to 1e-5) but not
 the same random numbers (Gymnasium draws its resets from NumPy's generator, the port from
 JAX's, and the host trainer acts on the host's observations), so a seed's run differs between
 the two and what must agree is the distribution over seeds: on a grid of environment steps,

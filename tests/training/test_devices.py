@@ -33,7 +33,7 @@ print("RESULT" + json.dumps(out))
 def test_sharded_seeds_are_bit_identical_across_device_counts():
     env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4"}
     env.pop("JAXDQN_CPU_DEVICES", None)
-    tests_dir = str(Path(__file__).parent)
+    tests_dir = str(Path(__file__).parents[1])  # the shared helpers (mdps.py)
     proc = subprocess.run(
         [sys.executable, "-c", SCRIPT, tests_dir],
         env=env,

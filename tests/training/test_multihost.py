@@ -48,7 +48,7 @@ def _launch(num_processes: int, out: Path, devices_per_process: int) -> None:
     env = {**os.environ, "JAXDQN_CPU_DEVICES": str(devices_per_process)}
     env.pop("XLA_FLAGS", None)
     port = str(_free_port())
-    tests_dir = str(Path(__file__).parent)
+    tests_dir = str(Path(__file__).parents[1])  # the shared helpers (mdps.py)
     procs = [
         subprocess.Popen(
             [sys.executable, "-c", WORKER, port, str(i), str(num_processes), tests_dir, str(out)],

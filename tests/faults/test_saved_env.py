@@ -118,7 +118,7 @@ def test_a_run_saved_before_environments_were_recorded_still_loads_and_evaluates
     their environment, with the greedy returns that version computed for it."""
     from pathlib import Path
 
-    data = Path(__file__).parent / "data"
+    data = Path(__file__).parents[1] / "data"
     loaded = jaxdqn.TrainResult.load(data / "run_before_redesign")
     assert loaded.env is None and loaded.env_id == "Tank-v0"
     with pytest.warns(UserWarning, match="without its environment"):

@@ -15,7 +15,7 @@ import jaxdqn
 from jaxdqn import deps
 from jaxdqn.envs.from_gymnasium import inspect_env
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def _pins() -> dict[str, str]:

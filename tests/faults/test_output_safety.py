@@ -215,7 +215,7 @@ def test_d15_a_gymnasium_run_refuses_resume_and_says_why(tmp_path, capsys):
 # A saved run is untrusted input: a malformed file is a ValueError naming it (D11, D26).
 # --------------------------------------------------------------------------------------------
 
-SAVED = Path(__file__).parent / "data" / "run_before_redesign"
+SAVED = Path(__file__).parents[1] / "data" / "run_before_redesign"
 
 
 def _tampered(tmp_path: Path, name: str, data: bytes) -> Path:
