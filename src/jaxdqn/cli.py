@@ -12,6 +12,7 @@ import argparse
 import dataclasses
 import importlib.util
 import json
+import os
 import sys
 from pathlib import Path
 from typing import Any
@@ -387,6 +388,13 @@ def _start_jax(args: argparse.Namespace) -> None:
     import jaxdqn
 
     if args.devices is not None:
+        cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
+        if cores and args.devices > cores:
+            print(
+                f"jaxdqn: --devices {args.devices} on {cores} cores: the devices share the "
+                "cores (the same numbers, only slower)",
+                file=sys.stderr,
+            )
         jaxdqn.configure_cpu_devices(args.devices, quiet=True)
     multi_host = (args.coordinator, args.num_processes, args.process_id)
     if any(v is not None for v in multi_host):

@@ -15,6 +15,11 @@ _FLAG = "--xla_force_host_platform_device_count"
 _status: dict[str, object] = {"requested": None, "applied": False, "reason": "not configured"}
 
 
+#: XLA starts a thread pool per CPU device: 20,000 devices took over 200 s to start, and more
+#: devices than cores only share them. 512 leaves room for any CPU host there is.
+MAX_CPU_DEVICES = 512
+
+
 def _requested_count() -> int | None:
     text = os.environ.get("JAXDQN_CPU_DEVICES")
     if text is not None:
@@ -22,8 +27,8 @@ def _requested_count() -> int | None:
             count = int(text)
         except ValueError:
             raise ValueError(f"JAXDQN_CPU_DEVICES={text!r}: must be an integer") from None
-        if count < 0:
-            raise ValueError(f"JAXDQN_CPU_DEVICES={text!r}: must be >= 0")
+        if not 0 <= count <= MAX_CPU_DEVICES:
+            raise ValueError(f"JAXDQN_CPU_DEVICES={text!r}: must be in [0, {MAX_CPU_DEVICES}]")
         return count or None
     if _FLAG in os.environ.get("XLA_FLAGS", ""):
         return None
@@ -45,6 +50,8 @@ def configure_cpu_devices(count: int | None = None, *, quiet: bool = False) -> b
     the environment is respected, and so is an explicit ``xla_cpu_multi_thread_eigen``.
     """
     count = _requested_count() if count is None else count
+    if count is not None and count > MAX_CPU_DEVICES:
+        raise ValueError(f"{count} CPU devices: at most {MAX_CPU_DEVICES}")
     _status["requested"] = count
     if count is None or count < 1:
         _status.update(applied=False, reason="left to JAX (XLA_FLAGS or JAXDQN_CPU_DEVICES=0)")

@@ -72,6 +72,9 @@ def check_devices(devices: Any) -> list[jax.Device] | None:
             f"devices must be a non-empty list of jax.Device (e.g. jax.devices()[:2]), "
             f"got {devices!r}"
         )
+    repeated = sorted({str(d) for d in devices if devices.count(d) > 1})
+    if repeated:
+        raise ValueError(f"devices must be distinct; listed more than once: {', '.join(repeated)}")
     return devices
 
 

@@ -173,9 +173,14 @@ class TrainResult:
 
         directory = Path(directory)
         manifest_path = directory / "manifest.json"
+        if manifest_path.is_symlink():
+            raise ValueError(f"{manifest_path}: is a link; a saved run's manifest is a file")
         manifest = _read_json(manifest_path)
         if not isinstance(manifest, dict) or not all(isinstance(v, str) for v in manifest.values()):
             raise ValueError(f"{manifest_path}: not a manifest (an object of SHA-256 digests)")
+        unsafe = [n for n in manifest if Path(n).is_absolute() or ".." in Path(n).parts]
+        if unsafe:
+            raise ValueError(f"{manifest_path}: lists paths outside the run: {unsafe[:3]}")
         contents: dict[str, bytes] = {}
         for name in ("run.json", "versions.json", "metrics.npz", "params.msgpack"):
             path = directory / name
@@ -189,6 +194,8 @@ class TrainResult:
                     f"{path}: truncated or modified (SHA-256 differs from the manifest)"
                 )
             contents[name] = data
+        for name in sorted(set(manifest) - set(contents)):  # every other file it lists
+            verified_file(directory, name)
         run = _checked_run(
             directory / "run.json", _parse_json(directory / "run.json", contents["run.json"])
         )

@@ -308,3 +308,71 @@ def test_d10_show_reads_no_array(tmp_path, capsys):
     (run / "manifest.json").write_text(json.dumps(manifest))
     assert main(["show", str(run)]) == 0
     assert "# a summary" in capsys.readouterr().out
+
+
+# --------------------------------------------------------------------------------------------
+# Values that passed their checks and failed later (D14, D21, D22, D24).
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("overrides", "message"),
+    [
+        ({"set_point": [50.0, 60.0]}, "set_point=.* must be a scalar"),
+        ({"max_steps_in_episode": 500.5}, "max_steps_in_episode=500.5 must be an integer"),
+        ({"torricelli_substeps": 2.7}, "torricelli_substeps must be an int"),
+    ],
+    ids=["d14-list-for-a-scalar", "d14-float-step-limit", "d14-float-substeps"],
+)
+def test_d14_env_values_that_would_fail_mid_training_are_refused(overrides, message):
+    import jaxdqn
+
+    with pytest.raises(ValueError, match=message):
+        jaxdqn.make("Tank-v0", **overrides)
+
+
+def test_d21_too_many_cpu_devices_are_refused_at_once():
+    from jaxdqn.devices import MAX_CPU_DEVICES, configure_cpu_devices
+
+    with pytest.raises(ValueError, match=f"at most {MAX_CPU_DEVICES}"):
+        configure_cpu_devices(20_000)
+
+
+def test_d22_a_repeated_device_is_named():
+    import jax
+
+    import jaxdqn
+
+    device = jax.devices()[0]
+    with pytest.raises(ValueError, match="listed more than once"):
+        jaxdqn.RunOptions(devices=[device, device])
+
+
+def test_d24_load_verifies_every_file_the_manifest_lists(tmp_path):
+    import hashlib
+
+    from jaxdqn import TrainResult
+
+    run = _tampered(tmp_path, "run.json", (SAVED / "run.json").read_bytes())
+    (run / "summary.md").write_text("# the summary\n")
+    manifest = json.loads((run / "manifest.json").read_text())
+    manifest["summary.md"] = hashlib.sha256(b"# the summary\n").hexdigest()
+    (run / "manifest.json").write_text(json.dumps(manifest))
+    TrainResult.load(run)
+    (run / "summary.md").write_text("# another summary\n")
+    with pytest.raises(ValueError, match=r"summary\.md: truncated or modified"):
+        TrainResult.load(run)
+
+
+def test_d24_a_linked_manifest_is_refused(tmp_path):
+    import shutil
+
+    from jaxdqn import TrainResult
+
+    run = tmp_path / "run"
+    shutil.copytree(SAVED, run)
+    (tmp_path / "elsewhere.json").write_bytes((run / "manifest.json").read_bytes())
+    (run / "manifest.json").unlink()
+    (run / "manifest.json").symlink_to(tmp_path / "elsewhere.json")
+    with pytest.raises(ValueError, match="is a link"):
+        TrainResult.load(run)

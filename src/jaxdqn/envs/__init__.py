@@ -77,7 +77,9 @@ def make(env_id: str, **overrides: Any) -> tuple[Environment, EnvParams]:
         params = params.replace(**param_kwargs)
     for name in param_kwargs:  # as the params hold them (a name may become an index)
         _check_param(env_id, name, getattr(params, name))
-    env.check_params(params)
+    env.check_params(params)  # the environment's own messages first, then the shapes
+    for name in param_kwargs:
+        _check_param_shape(env_id, name, getattr(params, name), getattr(env.default_params, name))
     env.make_spec = MakeSpec(env_id, ctor_kwargs)
     return env, params
 
@@ -120,6 +122,17 @@ def unknown_id_message(env_id: Any) -> str:
         f"unknown env_id {env_id!r}.{hint} Valid ids: {', '.join(ENV_IDS)}; any Gymnasium "
         f"environment trains as 'gymnasium:<id>' (e.g. 'gymnasium:{env_id}')"
     )
+
+
+def _check_param_shape(env_id: str, name: str, value: Any, default: Any) -> None:
+    """An override has its default's shape (a list for a scalar would reach the step as a
+    vector), and is an integer where the default is one (a step limit of 2.5 is no limit)."""
+    array, expected = np.asarray(value), np.asarray(default)
+    if array.shape != expected.shape:
+        shape = "a scalar" if not expected.shape else f"of shape {list(expected.shape)}"
+        raise ValueError(f"{env_id}: {name}={value!r} must be {shape}, as its default")
+    if expected.dtype.kind in "iu" and array.dtype.kind == "f" and np.any(np.mod(array, 1)):
+        raise ValueError(f"{env_id}: {name}={value!r} must be an integer")
 
 
 def _check_param(env_id: str, name: str, value: Any) -> None:

@@ -73,8 +73,14 @@ class Tank(Environment[TankState, TankParams]):
     id = "Tank-v0"
 
     def __init__(self, torricelli_substeps: int = 10, render_size: tuple[int, int] = (96, 64)):
-        if torricelli_substeps < 1:
-            raise ValueError(f"torricelli_substeps must be >= 1, got {torricelli_substeps!r}")
+        if (
+            isinstance(torricelli_substeps, bool)
+            or not isinstance(torricelli_substeps, int | np.integer)
+            or torricelli_substeps < 1
+        ):
+            raise ValueError(
+                f"torricelli_substeps must be an int >= 1, got {torricelli_substeps!r}"
+            )
         self.torricelli_substeps = int(torricelli_substeps)
         self.render_size = tuple(int(s) for s in render_size)
 
