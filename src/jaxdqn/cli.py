@@ -224,6 +224,11 @@ def _train_options_error(args: argparse.Namespace) -> str | None:
 
     if args.out is None:
         return "--out is required to train (a new or empty directory, or one of jaxdqn's)"
+    if args.tensorboard is not None and _inside(Path(args.tensorboard), Path(args.out)):
+        return (
+            f"--tensorboard {args.tensorboard}: inside --out {args.out}, where a later "
+            "--overwrite would replace it with the run; put the logs beside the run"
+        )
     if args.devices is not None and args.devices < 1:
         return f"--devices must be >= 1, got {args.devices}"
     if not 1 <= args.seeds < 2**31:
@@ -349,6 +354,9 @@ def _train(args: argparse.Namespace) -> int:
     except (ValueError, OutputError) as error:
         print(f"jaxdqn: {error}", file=sys.stderr)
         return 2
+    except OSError as error:  # a dangling or unwritable --out, no space, ...
+        print(f"jaxdqn: {_os_error(error)}", file=sys.stderr)
+        return 2
     try:
         return _train_into(args, config, env, output, writer)
     except KeyboardInterrupt:
@@ -366,6 +374,10 @@ def _train(args: argparse.Namespace) -> int:
             kept = "continue with the same command and --resume"
         print(f"jaxdqn: interrupted; {kept}", file=sys.stderr)
         return 130
+    except OSError as error:  # the disk filled up, a file became unwritable, ...
+        kept = "" if _host_stepped(env) else "; the last checkpoint is kept: continue with --resume"
+        print(f"jaxdqn: {_os_error(error)}{kept}", file=sys.stderr)
+        return 1
     except (ValueError, MemoryError) as error:
         # Nothing trained yet: leave no directory behind. A resume leaves the run it was
         # given as it found it, to be resumed once the problem is fixed.
@@ -376,6 +388,16 @@ def _train(args: argparse.Namespace) -> int:
         return 2
     finally:
         output.release()
+
+
+def _inside(path: Path, folder: Path) -> bool:
+    return Path(os.path.abspath(path)).is_relative_to(os.path.abspath(folder))
+
+
+def _os_error(error: OSError) -> str:
+    """``error`` as one line naming the path and the reason (``[Errno 28] No space left``)."""
+    where = f"{error.filename}: " if error.filename else ""
+    return f"{where}{error.strerror or error} (errno {error.errno})"
 
 
 def _host_stepped(env: Any) -> bool:

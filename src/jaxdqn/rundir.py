@@ -16,6 +16,7 @@ import errno
 import fcntl
 import json
 import os
+import re
 import shutil
 import stat
 import tempfile
@@ -90,6 +91,8 @@ def foreign_entries(directory: Path) -> list[str]:
         rel_root = Path(root).relative_to(directory).as_posix()
         prefix = "" if rel_root == "." else rel_root + "/"
         if prefix and prefix.startswith(subtrees):
+            if prefix in subtrees:  # a subtree jaxdqn owns whole: what in it is not its own?
+                foreign += [prefix + n for n in _foreign_in_subtree(Path(root), prefix)]
             dirs[:] = []
             continue
         for name in [*files, *(d for d in dirs if os.path.islink(os.path.join(root, d)))]:
@@ -101,6 +104,22 @@ def foreign_entries(directory: Path) -> list[str]:
             foreign.append(rel)
         dirs[:] = [d for d in dirs if not os.path.islink(os.path.join(root, d))]
     return sorted(foreign)
+
+
+# What an orbax checkpoint folder holds at its top level: jaxdqn's record of the latest step,
+# one folder per saved step, and the temporary folders and files of a save in progress.
+_CHECKPOINT_ENTRY = re.compile(r"latest\.json|step_\d+(\.orbax-checkpoint-tmp.*)?|\..*\.tmp")
+
+
+def _foreign_in_subtree(folder: Path, prefix: str) -> list[str]:
+    """Entries of an owned subtree that jaxdqn did not write: a sub-run (``runs/NAME/``) is
+    checked by its own record, a checkpoint folder by orbax's layout; so a user's file put
+    inside one is not deleted with it."""
+    if owned_paths(folder):
+        return foreign_entries(folder)
+    if prefix.rstrip("/").rsplit("/", 1)[-1] == "checkpoint":
+        return sorted(n for n in os.listdir(folder) if not _CHECKPOINT_ENTRY.fullmatch(n))
+    return []
 
 
 def remove_owned(directory: Path) -> list[str]:
@@ -138,7 +157,9 @@ def _remove_inside(directory: Path, name: str, *, subtree: bool, folder: bool = 
         except FileNotFoundError:
             return
         if stat.S_ISDIR(mode):
-            if subtree:
+            if subtree and _foreign_in_subtree(directory / name, name + "/"):
+                _remove_subtree_but_foreign(directory / name, name)
+            elif subtree:
                 shutil.rmtree(leaf, dir_fd=parent)  # fd-based: does not follow links inside
             elif folder:
                 with contextlib.suppress(OSError):
@@ -147,6 +168,17 @@ def _remove_inside(directory: Path, name: str, *, subtree: bool, folder: bool = 
             os.unlink(leaf, dir_fd=parent)
     finally:
         os.close(parent)
+
+
+def _remove_subtree_but_foreign(folder: Path, name: str) -> None:
+    """An owned subtree that holds somebody else's file: remove jaxdqn's part of it only (a
+    sub-run by its own record, a checkpoint folder entry by entry)."""
+    if owned_paths(folder):
+        remove_owned(folder)
+        return
+    for entry in os.listdir(folder):
+        if _CHECKPOINT_ENTRY.fullmatch(entry):
+            _remove_inside(folder, entry, subtree=True)
 
 
 def _open_parent(directory: Path, name: str) -> int | None:

@@ -376,3 +376,55 @@ def test_d24_a_linked_manifest_is_refused(tmp_path):
     (run / "manifest.json").symlink_to(tmp_path / "elsewhere.json")
     with pytest.raises(ValueError, match="is a link"):
         TrainResult.load(run)
+
+
+# --------------------------------------------------------------------------------------------
+# Owned subtrees, OS errors and logs inside a run (D4, D12, D25).
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("inside", ["checkpoint/notes.txt", "runs/cell/notes.txt"])
+def test_d4_a_user_file_inside_an_owned_subtree_is_found_and_kept(tmp_path, inside):
+    out = _finished(tmp_path / "run")
+    write_owned(out, "checkpoint/latest.json", b"{}")
+    (out / "checkpoint" / "step_000000000100").mkdir()
+    write_owned(out / "runs" / "cell", "manifest.json", b"{}")
+    from jaxdqn.rundir import record
+
+    record(out, ["checkpoint/", "runs/cell/"])
+    (out / inside).write_text("mine")
+    with pytest.raises(OutputError, match=inside.replace(".", r"\.")):
+        prepare_output(out, overwrite=True, resume=False, finished="manifest.json")
+    assert (out / inside).read_text() == "mine"
+    remove_owned(out)
+    assert (out / inside).read_text() == "mine"
+
+
+def test_d12_an_os_error_in_training_is_one_line_naming_the_path(tmp_path, monkeypatch, capsys):
+    import errno
+
+    from jaxdqn import run_files
+
+    def full_disk(*args, **kwargs):
+        raise OSError(errno.ENOSPC, "No space left on device", str(tmp_path / "run" / "x"))
+
+    monkeypatch.setattr(run_files, "run_files", full_disk)
+    argv = ["train", "--env", "Maze-v0", "--out", str(tmp_path / "run"), "--quiet"]
+    argv += ["--total-timesteps", "200", "--learning-starts", "100", "--seed_group_size", "2"]
+    assert main([*argv, "--seeds", "2", "--net-arch", "8", "--eval-episodes-final", "1"]) == 1
+    err = capsys.readouterr().err
+    assert "No space left on device (errno 28)" in err and "Traceback" not in err
+
+
+def test_d12_a_dangling_out_link_is_refused_or_created_never_a_traceback(tmp_path, capsys):
+    link = tmp_path / "run"
+    link.symlink_to(tmp_path / "missing" / "deeper")
+    code = main(["train", "--print-config", "--out", str(link)])
+    assert code == 0  # nothing is written for --print-config
+    assert "Traceback" not in capsys.readouterr().err
+
+
+def test_d25_tensorboard_inside_out_is_refused_before_work(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert main(["train", "--out", str(out), "--tensorboard", str(out / "tb")]) == 2
+    assert "put the logs beside the run" in capsys.readouterr().err and not out.exists()
