@@ -11,6 +11,7 @@ import json
 import os
 from pathlib import Path
 
+import gymnasium
 import pytest
 
 from jaxdqn.cli import main
@@ -184,8 +185,6 @@ def test_d7_overwrite_of_the_working_directory_is_refused_before_work(tmp_path, 
 
 
 def test_d8_a_gymnasium_env_without_time_limit_is_refused_before_training(tmp_path, capsys):
-    import gymnasium
-
     gymnasium.register("jaxdqn_test/NoLimit-v0", "gymnasium.envs.classic_control:CartPoleEnv")
     out = tmp_path / "run"
     assert main(["train", "--env", "gymnasium:jaxdqn_test/NoLimit-v0", "--out", str(out)]) == 2
@@ -428,3 +427,30 @@ def test_d25_tensorboard_inside_out_is_refused_before_work(tmp_path, capsys):
     out = tmp_path / "run"
     assert main(["train", "--out", str(out), "--tensorboard", str(out / "tb")]) == 2
     assert "put the logs beside the run" in capsys.readouterr().err and not out.exists()
+
+
+class _CutShort(gymnasium.Env):
+    """A Gymnasium env that truncates its own episodes after 3 steps, under a 50-step limit."""
+
+    def __init__(self):
+        self.observation_space = gymnasium.spaces.Box(-1.0, 1.0, (2,))
+        self.action_space = gymnasium.spaces.Discrete(2)
+        self.t = 0
+
+    def reset(self, *, seed=None, options=None):
+        super().reset(seed=seed)
+        self.t = 0
+        return self.observation_space.sample() * 0, {}
+
+    def step(self, action):
+        self.t += 1
+        return self.observation_space.sample() * 0, 0.0, False, self.t >= 3, {}
+
+
+def test_d16_an_early_truncation_is_a_value_error_naming_the_env():
+    import jaxdqn
+
+    gymnasium.register("jaxdqn_test/CutShort-v0", _CutShort, max_episode_steps=50)
+    config = jaxdqn.DQNConfig(total_timesteps=50, learning_starts=10, net_arch=(4,))
+    with pytest.raises(ValueError, match=r"CutShort-v0 truncated an episode after 3 steps"):
+        jaxdqn.train(config.replace(seed_group_size=1), "gymnasium:jaxdqn_test/CutShort-v0", 1)

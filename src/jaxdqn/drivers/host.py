@@ -402,10 +402,12 @@ class HostDriver:
     def _check_truncation(self, cut: np.ndarray) -> None:
         limit = self.host_env.time_limit
         if limit is not None and (cut & (self.episode_length < limit)).any():
-            raise RuntimeError(
-                f"{self.host_env.name} truncated an episode before its time limit "
-                f"({limit} steps): the replay buffer's final-observation ring "
-                "assumes truncations only at the time limit"
+            steps = int(self.episode_length[cut & (self.episode_length < limit)].min())
+            raise ValueError(
+                f"{self.host_env.name} truncated an episode after {steps} steps, before its "
+                f"time limit ({limit} steps): the replay buffer's final-observation ring "
+                "holds truncations only at the time limit; give the environment a "
+                "max_episode_steps that is its real limit"
             )
 
     def evaluate(self, t: int) -> None:
