@@ -401,8 +401,10 @@ def _os_error(error: OSError) -> str:
 
 
 def _host_stepped(env: Any) -> bool:
-    """A Gymnasium spec (``_resolve_env`` gives it as an ``(id, kwargs)`` pair)."""
-    return isinstance(env, tuple) and isinstance(env[0], str)
+    """A Gymnasium spec, which steps on the host (the test ``drivers.target_for`` makes)."""
+    from jaxdqn.envs.from_gymnasium import is_gymnasium_spec
+
+    return is_gymnasium_spec(env)
 
 
 def _start_jax(args: argparse.Namespace) -> None:

@@ -273,13 +273,8 @@ class GymnasiumEnv(gymnasium.Env):
 
     def render(self) -> np.ndarray | None:
         """The current frame, ``uint8 [H, W, 3]``, when ``render_mode="rgb_array"``."""
-        if self.render_mode is None:
-            gymnasium.logger.warn(
-                "render() called with render_mode=None; pass render_mode='rgb_array'"
-            )
+        if not _can_render(self.render_mode, self._render_state):
             return None
-        if self._render_state is None:
-            raise gymnasium.error.ResetNeeded("call reset() before render()")
         return np.asarray(_render(self.env, self._render_state, self.params), dtype=np.uint8)
 
 
@@ -422,13 +417,8 @@ class JaxVectorEnv(gymnasium.vector.VectorEnv):
 
     def render(self) -> tuple[np.ndarray, ...] | None:
         """One ``uint8 [H, W, 3]`` frame per sub-env, when ``render_mode="rgb_array"``."""
-        if self.render_mode is None:
-            gymnasium.logger.warn(
-                "render() called with render_mode=None; pass render_mode='rgb_array'"
-            )
+        if not _can_render(self.render_mode, self._state):
             return None
-        if self._state is None:
-            raise gymnasium.error.ResetNeeded("call reset() before render()")
         frames = np.asarray(_vector_render(self.env, self._state, self.params), dtype=np.uint8)
         return tuple(frames)
 
@@ -463,6 +453,17 @@ def register_gymnasium_envs() -> None:
             max_episode_steps=None,  # the environment truncates itself
             kwargs={"env": env_id},
         )
+
+
+def _can_render(render_mode: str | None, state: Any) -> bool:
+    """Gymnasium's rules for ``render()``: a warning and no frame without a render mode, an
+    error before the first reset."""
+    if render_mode is None:
+        gymnasium.logger.warn("render() called with render_mode=None; pass render_mode='rgb_array'")
+        return False
+    if state is None:
+        raise gymnasium.error.ResetNeeded("call reset() before render()")
+    return True
 
 
 __all__ = [
