@@ -66,19 +66,7 @@ def main(argv: list[str] | None = None) -> int:
     q25, median, q75 = np.percentile(per_seed, [25, 50, 75])
     above = float(np.mean(per_seed > THRESHOLD))
     steps = args.total_timesteps * args.seeds
-
-    print(f"{'seed':>4}  {'mean':>7}  {'min':>6}  {'max':>6}  diverged")
-    for i, seed in enumerate(result.seeds):
-        print(
-            f"{int(seed):>4}  {per_seed[i]:7.1f}  {returns[i].min():6.0f}  "
-            f"{returns[i].max():6.0f}  {bool(result.diverged[i])}"
-        )
-    print()
-    print(f"greedy score over {args.seeds} seeds (mean of {args.episodes} episodes each):")
-    print(f"  median {median:.1f}, IQR [{q25:.1f}, {q75:.1f}] (width {q75 - q25:.1f})")
-    print(f"  mean {per_seed.mean():.1f}, min {per_seed.min():.1f}, max {per_seed.max():.1f}")
-    print(f"  seeds above {THRESHOLD}: {above:.0%} ({round(above * args.seeds)}/{args.seeds})")
-    print(f"  the report (SB3, one seed): test scores {REPORT_SCORES[0]} and {REPORT_SCORES[1]}")
+    _print_scores(result, returns, args.episodes)
     print(
         f"wall time: train {train_s:.1f} s including compilation "
         f"(loop {result.wall_time:.1f} s; {steps / train_s:,.0f} env-steps/s over all seeds), "
@@ -114,6 +102,26 @@ def main(argv: list[str] | None = None) -> int:
         },
     )
     return 0
+
+
+def _print_scores(result, returns: np.ndarray, episodes: int) -> None:
+    """Each seed's greedy score, then the spread over seeds beside the report's two."""
+    per_seed = returns.mean(axis=1)
+    q25, median, q75 = np.percentile(per_seed, [25, 50, 75])
+    above = float(np.mean(per_seed > THRESHOLD))
+    print(f"{'seed':>4}  {'mean':>7}  {'min':>6}  {'max':>6}  diverged")
+    for i, seed in enumerate(result.seeds):
+        print(
+            f"{int(seed):>4}  {per_seed[i]:7.1f}  {returns[i].min():6.0f}  "
+            f"{returns[i].max():6.0f}  {bool(result.diverged[i])}"
+        )
+    seeds = len(per_seed)
+    print()
+    print(f"greedy score over {seeds} seeds (mean of {episodes} episodes each):")
+    print(f"  median {median:.1f}, IQR [{q25:.1f}, {q75:.1f}] (width {q75 - q25:.1f})")
+    print(f"  mean {per_seed.mean():.1f}, min {per_seed.min():.1f}, max {per_seed.max():.1f}")
+    print(f"  seeds above {THRESHOLD}: {above:.0%} ({round(above * seeds)}/{seeds})")
+    print(f"  the report (SB3, one seed): test scores {REPORT_SCORES[0]} and {REPORT_SCORES[1]}")
 
 
 if __name__ == "__main__":

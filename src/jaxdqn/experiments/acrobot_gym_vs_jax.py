@@ -288,6 +288,18 @@ def _counts(values: list[int]) -> str:
 
 def _summary(config, scale, seeds, results, readings, compared, same_env) -> str:
     final = {arm: final_returns(r) for arm, r in results.items()}
+    total = int(compared["jax"][2].sum())
+    limit = max(same_env["port"] + same_env["gymnasium"])
+    lines = _score_table(config, scale, seeds, results, readings, final)
+    finding, verdicts = _finding_table(final, compared, total, limit)
+    lines += finding + _same_env_table(same_env, seeds, total)
+    lines += _verdict(same_env, seeds, total, limit, verdicts["jax"])
+    if scale == "tiny":
+        lines += ["", "Tiny scale checks the pipeline; it is too short to learn anything."]
+    return "\n".join(lines) + "\n"
+
+
+def _score_table(config, scale, seeds, results, readings, final) -> list[str]:
     summaries = {arm: stats.summarize(v) for arm, v in final.items()}
     lines = [
         f"# Acrobot-v1 both ways: Gymnasium against the pure-JAX port ({scale} scale)",
@@ -308,7 +320,12 @@ def _summary(config, scale, seeds, results, readings, compared, same_env) -> str
             f"| {LABELS[arm]} | {format_ci(summaries[arm])} | {format_ci(summaries[arm], 'iqm')} "
             f"| {solved.size}/{seeds} | {mean_solve} | {result.wall_time:.0f} s |"
         )
-    lines += [
+    return lines
+
+
+def _finding_table(final, compared, total, limit) -> tuple[list[str], dict[str, bool]]:
+    """Each arm against Gymnasium, and whether it agrees (the pre-stated rule)."""
+    lines = [
         "",
         "## Finding",
         "",
@@ -316,8 +333,6 @@ def _summary(config, scale, seeds, results, readings, compared, same_env) -> str
         "| agrees |",
         "|---|---|---|---|",
     ]
-    total = int(compared["jax"][2].sum())
-    limit = max(same_env["port"] + same_env["gymnasium"])
     verdicts = {}
     for arm, (_, excludes_zero, _) in compared.items():
         diff = mean_difference_ci(final["gymnasium"], final[arm])
@@ -328,7 +343,12 @@ def _summary(config, scale, seeds, results, readings, compared, same_env) -> str
             f"| {LABELS[arm]} | {diff[0]:+.1f} [{diff[1]:+.1f}, {diff[2]:+.1f}] "
             f"| {count} of {total} | {verdict} |"
         )
-    lines += [
+    return lines, verdicts
+
+
+def _same_env_table(same_env, seeds, total) -> list[str]:
+    """How many bins part two samples of one environment: the yardstick."""
+    lines = [
         "",
         f"How many of the {total} bins part two samples of {seeds} disjoint seeds each (about "
         f"{0.05 * total:.0f} would if the bins were independent, but they share seeds):",
@@ -346,11 +366,16 @@ def _summary(config, scale, seeds, results, readings, compared, same_env) -> str
             f"| Gymnasium seeds {first}–{last} against each port set | {len(counts)} "
             f"| {', '.join(str(c) for c in counts)} |"
         )
+    return lines
+
+
+def _verdict(same_env, seeds, total, limit, port_agrees) -> list[str]:
+    """The pooled comparison and the sentence the README quotes."""
     pooled_count, pooled_final = same_env["pooled"]
     pooled_agrees = agrees(pooled_final, pooled_count, limit)
     gym_seeds = seeds * (1 + EXTRA_GYMNASIUM_SETS)
     port_seeds = seeds * (1 + EXTRA_PORT_SETS)
-    lines += [
+    return [
         "",
         f"All {gym_seeds} Gymnasium seeds against all {port_seeds} port seeds: {pooled_count} "
         f"of {total} bins exclude 0; final score {pooled_final[0]:+.1f} "
@@ -365,7 +390,7 @@ def _summary(config, scale, seeds, results, readings, compared, same_env) -> str
             else f"**The port agrees with Gymnasium** on all {gym_seeds} and {port_seeds} seeds"
             + (
                 "."
-                if verdicts["jax"]
+                if port_agrees
                 else f"; on seeds 0–{seeds - 1} alone it parts from Gymnasium on more bins "
                 "than two samples of one environment did (the table gives each Gymnasium seed "
                 "set against each port set)."
@@ -376,6 +401,3 @@ def _summary(config, scale, seeds, results, readings, compared, same_env) -> str
             "`learning_curves.png`."
         ),
     ]
-    if scale == "tiny":
-        lines += ["", "Tiny scale checks the pipeline; it is too short to learn anything."]
-    return "\n".join(lines) + "\n"

@@ -296,7 +296,7 @@ def _summary(scale, config, result, scores, random_scores, shown, change) -> str
         _setpoint_finding(result, shown, change),
         "",
         "Figures: `level_random.png`, `level_trained.png`, `setpoint_change.png`, "
-        "`learning_curve.png`; animation `trained_episode.gif`; per-seed numbers `per_seed.csv`.",
+        "`learning_curve.png`; animation `trained_episode.gif`; per-seed numbers `per_seed.csv`, `protocol_scores.csv`.",
     ]
     return "\n".join(lines) + "\n"
 
