@@ -17,6 +17,7 @@ OptimizerName = Literal["adam", "rmsprop", "sgd"]
 ExplorationName = Literal["linear", "episode_decay", "boltzmann"]
 PrngName = Literal["threefry", "rbg", "unsafe_rbg"]
 InitName = Literal["torch", "lecun", "glorot"]
+PaddingName = Literal["same", "valid"]
 
 #: Fields that do not change array shapes or the step schedule: ``jaxdqn.sweep`` varies them
 #: inside one compilation (one value per seed, vmapped). Every other field of a grid is run
@@ -35,6 +36,8 @@ SWEEPABLE_FIELDS: tuple[str, ...] = (
 
 
 INT32_MAX = 2**31 - 1
+#: The fields that hold a tuple of ints (lists from JSON and the CLI become tuples).
+TUPLE_FIELDS = ("net_arch", "cnn_channels", "cnn_kernels", "cnn_strides")
 
 #: One line per ``DQNConfig`` field: what it sets (the CLI's ``--help`` shows these).
 FIELD_HELP: dict[str, str] = {
@@ -61,13 +64,20 @@ FIELD_HELP: dict[str, str] = {
     "max_grad_norm": "global gradient-norm clip (inf: no clipping)",
     "loss": "huber (SB3's smooth L1) or mse",
     "optimizer": "adam, rmsprop or sgd",
-    "adam_eps": "Adam's ε",
+    "adam_eps": "the optimizer's ε (Adam's, or RMSProp's)",
+    "rmsprop_decay": "rmsprop: decay of the squared-gradient average (PyTorch's alpha)",
+    "rmsprop_centered": "rmsprop: divide by the gradient's variance, not its second moment",
+    "rmsprop_eps_in_sqrt": "rmsprop: ε inside the square root (optax's default); false adds "
+    "it to the root, as PyTorch does",
     "double_dqn": "Double DQN targets (online network picks, target network values)",
     "dueling": "dueling head: state value plus mean-centred advantages",
     "n_steps": "n-step returns",
     "net_arch": "hidden layer sizes of the MLP, comma-separated",
-    "cnn_channels": "3×3 stride-2 conv layers (ReLU) for image observations (rank 3, uint8 "
+    "cnn_channels": "conv layers' filters (ReLU) for image observations (rank 3, uint8 "
     "scaled to [0, 1]) before net_arch, comma-separated",
+    "cnn_kernels": "conv kernel sizes, one per layer or one for all, comma-separated",
+    "cnn_strides": "conv strides, one per layer or one for all, comma-separated",
+    "cnn_padding": "conv padding: same (lax's SAME) or valid (none, as PyTorch's default)",
     "net_init": "weight initialisation: torch (SB3's), lecun (flax's) or glorot (Keras's)",
     "replay": "experience replay (false, the lecture's 'ER off': the buffer holds only the "
     "latest batch_size transitions and every update trains on exactly those)",
@@ -110,11 +120,17 @@ class DQNConfig:
     loss: LossName = "huber"
     optimizer: OptimizerName = "adam"
     adam_eps: float = 1e-8
+    rmsprop_decay: float = 0.9
+    rmsprop_centered: bool = False
+    rmsprop_eps_in_sqrt: bool = True
     double_dqn: bool = False
     dueling: bool = False
     n_steps: int = 1
     net_arch: tuple[int, ...] = (64, 64)
     cnn_channels: tuple[int, ...] = (16, 32)
+    cnn_kernels: tuple[int, ...] = (3,)
+    cnn_strides: tuple[int, ...] = (2,)
+    cnn_padding: PaddingName = "same"
     net_init: InitName = "torch"
     replay: bool = True
     target_network: bool = True
@@ -125,7 +141,7 @@ class DQNConfig:
 
     def __post_init__(self) -> None:
         # Accept lists for the tuple fields (JSON and CLI give lists).
-        for name in ("net_arch", "cnn_channels"):
+        for name in TUPLE_FIELDS:
             value = getattr(self, name)
             if isinstance(value, list):
                 object.__setattr__(self, name, tuple(value))
@@ -191,12 +207,17 @@ class DQNConfig:
         for name, allowed in CHOICES.items():
             if getattr(self, name) not in allowed:
                 fail(name, f"must be one of {', '.join(allowed)}")
-        for name in ("net_arch", "cnn_channels"):
+        for name in TUPLE_FIELDS:
             value = getattr(self, name)
             if not isinstance(value, tuple) or not all(
                 isinstance(v, int) and not isinstance(v, bool) and 1 <= v <= 2**20 for v in value
             ):
                 fail(name, "must be a tuple of positive ints (at most 2**20 each)")
+        for name in ("cnn_kernels", "cnn_strides"):
+            if len(getattr(self, name)) not in (1, len(self.cnn_channels)):
+                fail(name, f"must hold one value or one per layer ({len(self.cnn_channels)})")
+        if not 0.0 < self.rmsprop_decay < 1.0:
+            fail("rmsprop_decay", "must be in (0, 1)")
         if self.total_timesteps < self.num_envs:
             fail("total_timesteps", f"must be >= num_envs ({self.num_envs})")
         if self.total_timesteps + self.num_envs > INT32_MAX:
@@ -222,7 +243,7 @@ class DQNConfig:
 
     def to_dict(self) -> dict[str, Any]:
         out = dataclasses.asdict(self)
-        for name in ("net_arch", "cnn_channels"):
+        for name in TUPLE_FIELDS:
             out[name] = list(out[name])
         return out
 
@@ -246,6 +267,7 @@ _LITERALS = {
     "ExplorationName": ExplorationName,
     "PrngName": PrngName,
     "InitName": InitName,
+    "PaddingName": PaddingName,
 }
 CHOICES: dict[str, tuple[str, ...]] = {
     field.name: get_args(_LITERALS[field.type])

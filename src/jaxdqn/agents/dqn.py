@@ -51,7 +51,13 @@ def make_optimizer(
         if config.optimizer == "adam":
             inner = optax.adam(learning_rate, eps=config.adam_eps)
         elif config.optimizer == "rmsprop":
-            inner = optax.rmsprop(learning_rate, eps=config.adam_eps)
+            inner = optax.rmsprop(
+                learning_rate,
+                decay=config.rmsprop_decay,
+                eps=config.adam_eps,
+                eps_in_sqrt=config.rmsprop_eps_in_sqrt,
+                centered=config.rmsprop_centered,
+            )
         else:
             inner = optax.sgd(learning_rate)
         return optax.chain(optax.clip_by_global_norm(max_grad_norm), inner)

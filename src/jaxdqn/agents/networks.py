@@ -49,47 +49,69 @@ def layer_initializers(init: str, fan_in: int) -> dict[str, Callable]:
     raise ValueError(f"init={init!r} is not an initialisation; valid: {', '.join(INITS)}")
 
 
-def _patches(x: jax.Array) -> jax.Array:
-    """``[N, H, W, C] -> [N, ⌈H/2⌉, ⌈W/2⌉, 9·C]``: the 3×3 stride-2 ``SAME`` patches (padded as
-    ``lax`` pads ``SAME``), features ordered ``(kh, kw, C)`` like a flattened ``HWIO`` kernel."""
+def _patches(x: jax.Array, kernel: int, stride: int, padding: str) -> jax.Array:
+    """``[N, H, W, C] -> [N, Ho, Wo, k·k·C]``: the ``k×k`` patches at ``stride``, padded as
+    ``lax`` pads ``SAME`` (or not at all, ``VALID``), features ordered ``(kh, kw, C)`` like a
+    flattened ``HWIO`` kernel."""
     n, h, w, c = x.shape
-    ho, wo = -(-h // 2), -(-w // 2)
-    pad_h, pad_w = max(2 * ho + 1 - h, 0), max(2 * wo + 1 - w, 0)
-    x = jnp.pad(
-        x, ((0, 0), (pad_h // 2, pad_h - pad_h // 2), (pad_w // 2, pad_w - pad_w // 2), (0, 0))
-    )
+    if padding == "same":
+        ho, wo = -(-h // stride), -(-w // stride)
+        pad_h = max((ho - 1) * stride + kernel - h, 0)
+        pad_w = max((wo - 1) * stride + kernel - w, 0)
+        x = jnp.pad(
+            x,
+            ((0, 0), (pad_h // 2, pad_h - pad_h // 2), (pad_w // 2, pad_w - pad_w // 2), (0, 0)),
+        )
+    else:
+        ho, wo = (h - kernel) // stride + 1, (w - kernel) // stride + 1
     cols = []
-    for i in range(3):
-        for j in range(3):
-            end = (n, i + 2 * ho - 1, j + 2 * wo - 1, c)
-            cols.append(jax.lax.slice(x, (0, i, j, 0), end, (1, 2, 2, 1)))
+    for i in range(kernel):
+        for j in range(kernel):
+            end = (n, i + stride * (ho - 1) + 1, j + stride * (wo - 1) + 1, c)
+            cols.append(jax.lax.slice(x, (0, i, j, 0), end, (1, stride, stride, 1)))
     return jnp.concatenate(cols, axis=-1)
 
 
-class Conv3x3Stride2(nn.Module):
-    """``nn.Conv(features, (3, 3), strides=(2, 2), padding="SAME")`` on ``[N, H, W, C]``, with
-    its parameters (``kernel [3, 3, C, features]``, ``bias [features]``, drawn in its order)."""
+class ConvLayer(nn.Module):
+    """``nn.Conv(features, (k, k), strides=(s, s), padding=...)`` on ``[N, H, W, C]``, with its
+    parameters (``kernel [k, k, C, features]``, ``bias [features]``, drawn in its order)."""
 
     features: int
     kernel_init: Callable
     bias_init: Callable
+    kernel: int = 3
+    stride: int = 2
+    padding: str = "same"
 
     @nn.compact
     def __call__(self, x: jax.Array) -> jax.Array:
-        shape = (3, 3, x.shape[-1], self.features)
+        shape = (self.kernel, self.kernel, x.shape[-1], self.features)
         kernel = self.param("kernel", self.kernel_init, shape, jnp.float32)
         bias = self.param("bias", self.bias_init, (self.features,), jnp.float32)
         # im2col: under vmap, grouped convs are slow on XLA:CPU (benchmarks/image_throughput.py).
-        patches = _patches(x)
+        patches = _patches(x, self.kernel, self.stride, self.padding)
         y = patches.reshape(-1, patches.shape[-1]) @ kernel.reshape(-1, self.features) + bias
         return y.reshape((*patches.shape[:-1], self.features))
+
+
+def conv_specs(
+    channels: Sequence[int], kernels: Sequence[int], strides: Sequence[int]
+) -> list[tuple[int, int, int]]:
+    """``(features, kernel, stride)`` per conv layer; a one-value ``kernels`` or ``strides``
+    applies to every layer."""
+
+    def per_layer(values: Sequence[int]) -> list[int]:
+        return list(values) * len(channels) if len(values) == 1 else list(values)
+
+    return list(zip(channels, per_layer(kernels), per_layer(strides), strict=True))
 
 
 class QNetwork(nn.Module):
     """``obs [..., *obs_shape] -> Q [..., num_actions]``.
 
     Rank-3 observations (``H, W, C``) are images: ``uint8`` pixels are scaled to [0, 1] and
-    pass through ``cnn_channels`` 3×3 stride-2 convolutions before the MLP. ``dueling``
+    pass through the convolutions ``cnn_channels`` × ``cnn_kernels`` × ``cnn_strides``
+    (``cnn_padding`` "same" or "valid"; 3×3 stride-2 "same" by default) before the MLP. ``dueling``
     splits the last layer into a state value and mean-centred advantages (Wang et al., 2016).
     ``net_init``: one of ``INITS``.
     """
@@ -100,6 +122,9 @@ class QNetwork(nn.Module):
     dueling: bool = False
     image: bool = False
     net_init: str = "torch"
+    cnn_kernels: Sequence[int] = (3,)
+    cnn_strides: Sequence[int] = (2,)
+    cnn_padding: str = "same"
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
@@ -109,9 +134,18 @@ class QNetwork(nn.Module):
                 x = x / 255.0
             batch_shape = x.shape[:-3]
             x = x.reshape((-1, *x.shape[-3:]))
-            for i, channels in enumerate(self.cnn_channels):
-                inits = layer_initializers(self.net_init, 9 * x.shape[-1])
-                x = nn.relu(Conv3x3Stride2(channels, **inits, name=f"Conv_{i}")(x))
+            layers = conv_specs(self.cnn_channels, self.cnn_kernels, self.cnn_strides)
+            for i, (channels, kernel, stride) in enumerate(layers):
+                inits = layer_initializers(self.net_init, kernel * kernel * x.shape[-1])
+                conv = ConvLayer(
+                    channels,
+                    **inits,
+                    kernel=kernel,
+                    stride=stride,
+                    padding=self.cnn_padding,
+                    name=f"Conv_{i}",
+                )
+                x = nn.relu(conv(x))
             x = x.reshape((*batch_shape, -1))
         for width in self.net_arch:
             x = nn.relu(nn.Dense(width, **layer_initializers(self.net_init, x.shape[-1]))(x))
@@ -132,4 +166,7 @@ def q_network(config: DQNConfig, num_actions: int, image: bool) -> QNetwork:
         dueling=config.dueling,
         image=image,
         net_init=config.net_init,
+        cnn_kernels=config.cnn_kernels,
+        cnn_strides=config.cnn_strides,
+        cnn_padding=config.cnn_padding,
     )
