@@ -57,6 +57,10 @@ FIELD_HELP: dict[str, str] = {
     "exploration": "linear (SB3's ε schedule), episode_decay (ε × epsilon_decay per episode) "
     "or boltzmann (softmax of Q / temperature)",
     "exploration_fraction": "fraction of the run over which linear ε decays",
+    "exploration_after_warmup": "linear ε: start the decay at learning_starts (MinAtar's "
+    "schedule) instead of at step 0 (SB3's)",
+    "random_warmup": "act uniformly at random until learning_starts steps are done, as SB3 "
+    "does (false: the ε schedule acts from the first step)",
     "exploration_initial_eps": "ε at the start",
     "exploration_final_eps": "ε at the end of the decay (the floor for episode_decay)",
     "epsilon_decay": "episode_decay: ε multiplied by this after every episode",
@@ -112,6 +116,8 @@ class DQNConfig:
     target_update_interval: int = 10_000
     exploration: ExplorationName = "linear"
     exploration_fraction: float = 0.1
+    exploration_after_warmup: bool = False
+    random_warmup: bool = False
     exploration_initial_eps: float = 1.0
     exploration_final_eps: float = 0.05
     epsilon_decay: float = 0.995

@@ -225,7 +225,13 @@ def act(plan: Plan, state: SeedState, t: jax.Array) -> tuple[jax.Array, jax.Arra
     c = plan.config
     eps = epsilon(c, state.hyper, t, state.episodes_done)
     q = plan.network.apply(state.params, state.obs)
-    action = select_actions(c, state.hyper, step_keys(plan, state.seed, t).act, q, eps)
+    key = step_keys(plan, state.seed, t).act
+    action = select_actions(c, state.hyper, key, q, eps)
+    if c.random_warmup:  # SB3: uniform actions while fewer than learning_starts steps are done
+        warming_up = t * c.num_envs < c.learning_starts  # t is unbatched: no select over seeds
+        uniform = jax.random.randint(jax.random.fold_in(key, 1), action.shape, 0, q.shape[-1])
+        action = jnp.where(warming_up, uniform, action)
+        eps = jnp.where(warming_up, 1.0, eps)
     return action, jnp.asarray(eps, jnp.float32)
 
 

@@ -3,6 +3,8 @@ gradient step against a hand-computed loss, and the freeze of a diverging seed."
 
 from __future__ import annotations
 
+import dataclasses
+
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -113,3 +115,33 @@ def test_a_non_finite_update_freezes_the_seed_and_marks_it(plan):
     assert not np.isfinite(loss)
     assert bool(frozen.diverged) and int(frozen.diverged_step) == 12 * CONFIG.num_envs
     jax.tree.map(np.testing.assert_array_equal, frozen.params, state.params)
+
+
+def test_random_warmup_acts_uniformly_until_learning_starts(plan):
+    config = CONFIG.replace(
+        exploration_initial_eps=0.0, exploration_final_eps=0.0, random_warmup=True
+    )
+    warm = dataclasses.replace(plan, config=config)
+    state = _state(warm).replace(hyper=Hyper.from_config(config))
+    greedy = int(warm.network.apply(state.params, state.obs).argmax(-1)[0])
+    seeds = jnp.arange(64, dtype=jnp.int32)
+
+    def actions(t):
+        return jax.vmap(lambda s: learner.act(warm, state.replace(seed=s), jnp.int32(t)))(seeds)
+
+    before, eps_before = actions(CONFIG.learning_starts - 1)
+    after, eps_after = actions(CONFIG.learning_starts)
+    assert set(np.asarray(before).ravel().tolist()) == set(range(warm.num_actions))
+    assert (np.asarray(eps_before) == 1.0).all()
+    assert (np.asarray(after) == greedy).all() and (np.asarray(eps_after) == 0.0).all()
+
+
+def test_exploration_after_warmup_starts_the_decay_at_learning_starts(plan):
+    from jaxdqn.agents.dqn import epsilon
+
+    config = CONFIG.replace(exploration_after_warmup=True, exploration_fraction=0.25)
+    hyper = Hyper.from_config(config)
+    decay_end = config.learning_starts + 0.25 * config.total_timesteps
+    at = [0, config.learning_starts, (config.learning_starts + decay_end) / 2, decay_end]
+    eps = [float(epsilon(config, hyper, jnp.int32(t), jnp.int32(0))) for t in at]
+    np.testing.assert_allclose(eps, [1.0, 1.0, 0.525, 0.05], rtol=1e-6)

@@ -111,7 +111,10 @@ def epsilon(
     if config.exploration == "episode_decay":
         decayed = start * hyper.epsilon_decay ** episodes_done.astype(jnp.float32)
         return jnp.maximum(end, decayed)
-    progress = (step * config.num_envs).astype(jnp.float32) / config.total_timesteps
+    done = step * config.num_envs
+    if config.exploration_after_warmup:  # MinAtar's: the decay starts at learning_starts
+        done = jnp.maximum(done - config.learning_starts, 0)
+    progress = done.astype(jnp.float32) / config.total_timesteps
     frac = progress / hyper.exploration_fraction
     return jnp.where(frac <= 1.0, start + frac * (end - start), end)
 
