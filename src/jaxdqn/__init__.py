@@ -8,6 +8,7 @@ process.apply_defaults()
 
 # ruff: noqa: E402
 
+from jaxdqn import presets
 from jaxdqn.agents.tabular import QLearningConfig, TabularResult, train_tabular
 from jaxdqn.api import evaluate, policy, q_values, seed_params, sweep, train, trained_env
 from jaxdqn.config import SWEEPABLE_FIELDS, DQNConfig
@@ -44,6 +45,7 @@ __all__ = [
     "make",
     "make_train",
     "policy",
+    "presets",
     "q_values",
     "seed_params",
     "sweep",

@@ -71,6 +71,7 @@ FIELD_HELP: dict[str, str] = {
     "adam_eps": "the optimizer's ε (Adam's, or RMSProp's)",
     "rmsprop_decay": "rmsprop: decay of the squared-gradient average (PyTorch's alpha)",
     "rmsprop_centered": "rmsprop: divide by the gradient's variance, not its second moment",
+    "rmsprop_momentum": "rmsprop: momentum of the scaled update (0: none)",
     "rmsprop_eps_in_sqrt": "rmsprop: ε inside the square root (optax's default); false adds "
     "it to the root, as PyTorch does",
     "double_dqn": "Double DQN targets (online network picks, target network values)",
@@ -128,6 +129,7 @@ class DQNConfig:
     adam_eps: float = 1e-8
     rmsprop_decay: float = 0.9
     rmsprop_centered: bool = False
+    rmsprop_momentum: float = 0.0
     rmsprop_eps_in_sqrt: bool = True
     double_dqn: bool = False
     dueling: bool = False
@@ -224,6 +226,8 @@ class DQNConfig:
                 fail(name, f"must hold one value or one per layer ({len(self.cnn_channels)})")
         if not 0.0 < self.rmsprop_decay < 1.0:
             fail("rmsprop_decay", "must be in (0, 1)")
+        if not 0.0 <= self.rmsprop_momentum < 1.0:
+            fail("rmsprop_momentum", "must be in [0, 1)")
         if self.total_timesteps < self.num_envs:
             fail("total_timesteps", f"must be >= num_envs ({self.num_envs})")
         if self.total_timesteps + self.num_envs > INT32_MAX:

@@ -57,6 +57,7 @@ def make_optimizer(
                 eps=config.adam_eps,
                 eps_in_sqrt=config.rmsprop_eps_in_sqrt,
                 centered=config.rmsprop_centered,
+                momentum=config.rmsprop_momentum or None,  # 0: no trace (the default chain)
             )
         else:
             inner = optax.sgd(learning_rate)

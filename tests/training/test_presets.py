@@ -1,0 +1,97 @@
+"""Every value of a preset equals its source's (copied here from the files, with their path
+and commit, so that a changed preset fails), and the momentum the MinAtar preset adds is
+PyTorch's."""
+
+from __future__ import annotations
+
+import math
+
+import jax.numpy as jnp
+import numpy as np
+import optax
+
+from jaxdqn import presets
+from jaxdqn.agents.dqn import make_optimizer
+
+# vwxyzjn/cleanrl cleanrl/dqn_jax.py @ 004f8a086a89: Args, QNetwork, tx=optax.adam(lr).
+CLEANRL_FILE = {
+    "total_timesteps": 500000,
+    "learning_rate": 2.5e-4,
+    "num_envs": 1,
+    "buffer_size": 10000,
+    "gamma": 0.99,
+    "tau": 1.0,
+    "target_update_interval": 500,  # target_network_frequency
+    "batch_size": 128,
+    "exploration_initial_eps": 1.0,  # start_e
+    "exploration_final_eps": 0.05,  # end_e
+    "exploration_fraction": 0.5,
+    "learning_starts": 10000,
+    "train_freq": 10,  # train_frequency
+    "loss": "mse",  # mse_loss
+    "optimizer": "adam",
+    "adam_eps": 1e-8,  # optax.adam's default
+    "max_grad_norm": math.inf,  # no clipping
+    "net_arch": (120, 84),  # nn.Dense(120), nn.Dense(84)
+    "net_init": "lecun",  # flax's default initialisers
+    "random_warmup": False,  # ε-greedy from the first step
+}
+
+# kenjyoung/MinAtar examples/dqn.py @ 3f078e519398: the constants and optim.RMSprop(...).
+NUM_FRAMES, FIRST_N_FRAMES, REPLAY_START_SIZE = 5000000, 100000, 5000
+MINATAR_FILE = {
+    "batch_size": 32,  # BATCH_SIZE
+    "buffer_size": 100000,  # REPLAY_BUFFER_SIZE
+    "target_update_interval": 1000,  # TARGET_NETWORK_UPDATE_FREQ
+    "train_freq": 1,  # TRAINING_FREQ
+    "total_timesteps": NUM_FRAMES,
+    "exploration_fraction": FIRST_N_FRAMES / NUM_FRAMES,
+    "learning_starts": REPLAY_START_SIZE,
+    "exploration_final_eps": 0.1,  # END_EPSILON
+    "exploration_initial_eps": 1.0,  # EPSILON
+    "learning_rate": 0.00025,  # STEP_SIZE
+    "rmsprop_momentum": 0.95,  # GRAD_MOMENTUM
+    "rmsprop_decay": 0.95,  # SQUARED_GRAD_MOMENTUM (alpha)
+    "adam_eps": 0.01,  # MIN_SQUARED_GRAD (eps)
+    "rmsprop_centered": True,
+    "rmsprop_eps_in_sqrt": False,  # PyTorch adds eps to the root
+    "gamma": 0.99,
+    "loss": "huber",  # f.smooth_l1_loss
+    "optimizer": "rmsprop",
+    "max_grad_norm": math.inf,
+    "random_warmup": True,  # "A uniform random policy is run before the learning starts"
+    "exploration_after_warmup": True,  # ε annealed over (t - replay_start_size)
+    "cnn_channels": (16,),  # nn.Conv2d(in_channels, 16, kernel_size=3, stride=1)
+    "cnn_kernels": (3,),
+    "cnn_strides": (1,),
+    "cnn_padding": "valid",  # PyTorch's default padding 0
+    "net_arch": (128,),  # fc_hidden
+    "net_init": "torch",
+}
+
+
+def test_every_cleanrl_value_is_the_files():
+    for name, value in CLEANRL_FILE.items():
+        assert getattr(presets.CLEANRL, name) == value, name
+
+
+def test_every_minatar_value_is_the_files():
+    for name, value in MINATAR_FILE.items():
+        assert getattr(presets.MINATAR, name) == value, name
+
+
+def test_rmsprop_momentum_is_pytorchs():
+    """PyTorch: b ← μb + g/(√(v − ḡ²) + ε), θ ← θ − lr·b (centered, as MinAtar's)."""
+    optimizer = make_optimizer(presets.MINATAR)
+    params = {"w": jnp.array([0.5, -1.0])}
+    state = optimizer.init(params)
+    theta, square, mean, buf = np.array([0.5, -1.0]), np.zeros(2), np.zeros(2), np.zeros(2)
+    for g in ([0.1, -0.2], [0.4, 0.3], [-0.3, 0.2]):
+        updates, state = optimizer.update({"w": jnp.array(g)}, state, params)
+        params = optax.apply_updates(params, updates)
+        g = np.array(g)
+        square = 0.95 * square + 0.05 * g**2
+        mean = 0.95 * mean + 0.05 * g
+        buf = 0.95 * buf + g / (np.sqrt(square - mean**2) + 0.01)
+        theta = theta - 2.5e-4 * buf
+        np.testing.assert_allclose(params["w"], theta, rtol=1e-6, atol=1e-8)
