@@ -83,6 +83,27 @@ def remove(directory: str | Path) -> None:
         pass  # it holds files jaxdqn did not write: they stay
 
 
+def _saved_config(saved: Any) -> Any:
+    """A saved config as today's ``to_dict`` gives it: fields added since it was written take
+    the value that reproduces the run it was (``DQNConfig.from_dict``)."""
+    try:
+        return DQNConfig.from_dict(saved).to_dict()
+    except (TypeError, ValueError):
+        return saved
+
+
+def _difference(key: str, saved: Any, value: Any) -> str:
+    """What differs, by name: the config's fields with both values, else the key."""
+    if key == "config" and isinstance(saved, dict):
+        changed = [k for k in value if saved.get(k) != value[k]]
+        return "DQNConfig " + ", ".join(
+            f"{k}: {saved.get(k)!r} there, {value[k]!r} now" for k in changed
+        )
+    if key == "seeds" and isinstance(saved, list):
+        return f"seeds: {len(saved)} there, {len(value)} now, or other values"
+    return f"{key}: {saved!r} there, {value!r} now" if key == "env_id" else f"{key} differs"
+
+
 def restore(
     directory: str | Path,
     config: DQNConfig,
@@ -119,9 +140,10 @@ def restore(
     for key, value in expected.items():
         if key == "env" and key not in latest:
             continue  # a checkpoint written before environments were recorded
-        if latest.get(key) != value:
+        saved = _saved_config(latest.get(key)) if key == "config" else latest.get(key)
+        if saved != value:
             raise ValueError(
-                f"{latest_path}: the checkpoint is of another run ({key} differs); "
+                f"{latest_path}: the checkpoint is of another run ({_difference(key, saved, value)}); "
                 "use a fresh checkpoint directory or the same settings"
             )
     target = directory / latest["checkpoint"]

@@ -454,3 +454,16 @@ def test_d16_an_early_truncation_is_a_value_error_naming_the_env():
     config = jaxdqn.DQNConfig(total_timesteps=50, learning_starts=10, net_arch=(4,))
     with pytest.raises(ValueError, match=r"CutShort-v0 truncated an episode after 3 steps"):
         jaxdqn.train(config.replace(seed_group_size=1), "gymnasium:jaxdqn_test/CutShort-v0", 1)
+
+
+def test_d26_a_saved_env_record_is_checked_as_make_checks_an_override():
+    from flax import serialization
+
+    import jaxdqn
+    from jaxdqn.envs import record
+
+    _, params = jaxdqn.make("Tank-v0")
+    state = serialization.to_state_dict(params)
+    state["inflow"] = float("nan")
+    with pytest.raises(ValueError, match="inflow=nan must be finite"):
+        record.rebuild({"kind": "jaxdqn", "id": "Tank-v0", "options": {}}, state)

@@ -147,7 +147,7 @@ def test_interrupt_then_resume_equals_uninterrupted(batch16, tmp_path):
     )
     for i in (0, 7, 15):
         assert_same_run(batch16, i, resumed, i)
-    with pytest.raises(ValueError, match="another run"):
+    with pytest.raises(ValueError, match=r"another run \(DQNConfig gamma: .* there, 0\.5 now\)"):
         jaxdqn.train(
             DET.replace(gamma=0.5),
             Chain(),

@@ -75,11 +75,7 @@ def make(env_id: str, **overrides: Any) -> tuple[Environment, EnvParams]:
         )
     if param_kwargs:
         params = params.replace(**param_kwargs)
-    for name in param_kwargs:  # as the params hold them (a name may become an index)
-        _check_param(env_id, name, getattr(params, name))
-    env.check_params(params)  # the environment's own messages first, then the shapes
-    for name in param_kwargs:
-        _check_param_shape(env_id, name, getattr(params, name), getattr(env.default_params, name))
+    check_param_values(env_id, env, params, param_kwargs)
     env.make_spec = MakeSpec(env_id, ctor_kwargs)
     return env, params
 
@@ -122,6 +118,17 @@ def unknown_id_message(env_id: Any) -> str:
         f"unknown env_id {env_id!r}.{hint} Valid ids: {', '.join(ENV_IDS)}; any Gymnasium "
         f"environment trains as 'gymnasium:<id>' (e.g. 'gymnasium:{env_id}')"
     )
+
+
+def check_param_values(env_id: str, env: Environment, params: Any, names: Any) -> None:
+    """The parameters ``names`` of ``params`` (overrides, or everything a saved run holds):
+    numbers an int32 can count, finite, in the environment's ranges, of their defaults'
+    shapes. Raises ``ValueError`` naming the field and the value."""
+    for name in names:  # as the params hold them (a name may become an index)
+        _check_param(env_id, name, getattr(params, name))
+    env.check_params(params)  # the environment's own messages first, then the shapes
+    for name in names:
+        _check_param_shape(env_id, name, getattr(params, name), getattr(env.default_params, name))
 
 
 def _check_param_shape(env_id: str, name: str, value: Any, default: Any) -> None:
@@ -168,5 +175,6 @@ __all__ = [
     "Environment",
     "MakeSpec",
     "Space",
+    "check_param_values",
     "make",
 ]

@@ -8,6 +8,7 @@ rebuild it, and evaluation then needs an explicit ``env``.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import sys
@@ -15,7 +16,7 @@ from typing import Any
 
 import numpy as np
 
-from jaxdqn.envs import MakeSpec, make
+from jaxdqn.envs import MakeSpec, check_param_values, make
 
 
 def describe(env_id: str, environment: Any, env_params: Any) -> tuple[dict[str, Any], Any]:
@@ -65,7 +66,9 @@ def rebuild(record: dict[str, Any], params_state: Any) -> Any:
             params = serialization.from_state_dict(default, params_state)
         except (KeyError, ValueError, TypeError) as error:
             raise ValueError(f"{record['id']}: saved parameters do not fit ({error})") from error
-        environment.check_params(params)
+        # Read as untrusted input: every value as make checks an override (finite, in range).
+        names = [f.name for f in dataclasses.fields(params)]
+        check_param_values(str(record["id"]), environment, params, names)
         return environment, params
     if kind == "gymnasium":
         name = str(record["id"])
