@@ -467,3 +467,15 @@ def test_d26_a_saved_env_record_is_checked_as_make_checks_an_override():
     state["inflow"] = float("nan")
     with pytest.raises(ValueError, match="inflow=nan must be finite"):
         record.rebuild({"kind": "jaxdqn", "id": "Tank-v0", "options": {}}, state)
+
+
+def test_d10_an_evaluation_that_cannot_fit_is_refused_naming_the_time_limit():
+    import jaxdqn
+
+    config = jaxdqn.DQNConfig(
+        total_timesteps=200, learning_starts=100, net_arch=(8,), seed_group_size=2
+    )
+    result = jaxdqn.train(config, "Tank-v0", seeds=2, progress=False)
+    huge = jaxdqn.make("Tank-v0", max_steps_in_episode=2**31 - 1)
+    with pytest.raises(MemoryError, match="max_steps_in_episode=2,147,483,647"):
+        jaxdqn.evaluate(result, env=huge, episodes=2)

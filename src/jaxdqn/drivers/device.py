@@ -343,6 +343,7 @@ def evaluate_device(
     plan = make_plan(result.config, environment, env_params)
     if not plan.eval_steps:
         raise ValueError("evaluation needs an environment with max_steps_in_episode")
+    _check_evaluation_memory(plan, len(result.seeds), episodes)
 
     @jax.jit
     def run(params, seeds):
@@ -353,6 +354,22 @@ def evaluate_device(
         return jax.vmap(one)(params, seeds)
 
     return np.asarray(run(result.params, jnp.asarray(result.seeds, jnp.int32)))
+
+
+def _check_evaluation_memory(plan: Plan, num_seeds: int, episodes: int) -> None:
+    """Each seed's evaluation draws one key per step up to the time limit: refuse, naming the
+    limit, a saved or given ``max_steps_in_episode`` whose keys cannot fit in memory."""
+    from jaxdqn.drivers.common import available_memory
+
+    key_bytes = 2 * np.dtype(np.uint32).itemsize  # a threefry key; rbg's are larger still
+    needed = 2 * num_seeds * plan.eval_steps * key_bytes + num_seeds * episodes * 64
+    available, what = available_memory(jax.devices()[0])
+    if available is not None and needed > available // 2:
+        raise MemoryError(
+            f"evaluating {num_seeds} seeds to max_steps_in_episode={plan.eval_steps:,} needs "
+            f"about {needed / 2**30:.1f} GiB for its step keys; {what} has "
+            f"{available / 2**30:.1f} GiB: evaluate with a smaller time limit (env=...)"
+        )
 
 
 def q_values_device(result: TrainResult, obs: Any, environment: Any, env_params: Any):
