@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import difflib
 import importlib
 import inspect
 from typing import Any
@@ -27,6 +28,8 @@ ENV_IDS: tuple[str, ...] = tuple(_REGISTRY)
 # The extra an id needs (``pip install 'jaxdqn[brax]'``) and the packages that extra brings.
 _EXTRA_OF = {env_id: "brax" for env_id in ENV_IDS if env_id.startswith("Brax")}
 _EXTRA_PACKAGES = {"brax": ("brax", "mujoco", "mujoco-mjx")}
+#: ``gymnax:<id>`` makes gymnax's environment of that id (``pip install 'jaxdqn[gymnax]'``).
+GYMNAX_PREFIX = "gymnax:"
 #: The ids that need no optional extra.
 CORE_ENV_IDS: tuple[str, ...] = tuple(i for i in ENV_IDS if i not in _EXTRA_OF)
 
@@ -40,6 +43,8 @@ def make(env_id: str, **overrides: Any) -> tuple[Environment, EnvParams]:
     unknown override or a value out of range raises ``ValueError`` naming it, before anything
     is compiled.
     """
+    if isinstance(env_id, str) and env_id.startswith(GYMNAX_PREFIX):
+        return _make_gymnax(env_id, overrides)
     if env_id not in _REGISTRY:
         raise ValueError(unknown_id_message(env_id))
     module_name, class_name, fixed = _REGISTRY[env_id]
@@ -80,6 +85,47 @@ def make(env_id: str, **overrides: Any) -> tuple[Environment, EnvParams]:
     return env, params
 
 
+def _make_gymnax(env_id: str, overrides: dict[str, Any]) -> tuple[Any, Any]:
+    """``gymnax:<id>``: gymnax's environment (its six-value step is jaxdqn's protocol).
+    ``sticky_action_prob`` wraps it in gymnax's ``StickyActionWrapper``; other overrides are
+    its constructor's options (``use_minimal_action_set``) or fields of its ``EnvParams``."""
+    deps.require_extra("gymnax", env_id)
+    try:
+        import gymnax
+        from gymnax.wrappers import StickyActionWrapper
+    except ImportError as error:
+        raise deps.DependencyError(
+            deps.describe_failure("gymnax", ("gymnax",), env_id, error)
+        ) from error
+    name = env_id[len(GYMNAX_PREFIX) :]
+    if name not in gymnax.registered_envs:
+        near = difflib.get_close_matches(name, gymnax.registered_envs, n=3, cutoff=0.5)
+        hint = f" Did you mean {', '.join(near)}?" if near else ""
+        raise ValueError(f"{env_id}: gymnax has no environment {name!r}.{hint}")
+    options = dict(overrides)
+    sticky = options.pop("sticky_action_prob", None)
+    _, defaults = gymnax.make(name)
+    param_names = [f.name for f in dataclasses.fields(defaults)]
+    ctor_kwargs = {k: v for k, v in options.items() if k not in param_names}
+    try:
+        env, params = gymnax.make(name, **ctor_kwargs)
+    except TypeError as error:
+        shown = ", ".join(f"{k}={v!r}" for k, v in ctor_kwargs.items())
+        raise ValueError(f"{env_id}: option(s) {shown} refused ({error})") from None
+    if sticky is not None:
+        try:
+            env = StickyActionWrapper(env, sticky)
+        except ValueError as error:
+            raise ValueError(f"{env_id}: sticky_action_prob={sticky!r}: {error}") from None
+        ctor_kwargs["sticky_action_prob"] = sticky
+    param_kwargs = {k: v for k, v in options.items() if k in param_names}
+    if param_kwargs:
+        params = params.replace(**param_kwargs)
+    check_param_values(env_id, env, params, param_kwargs)
+    env.make_spec = MakeSpec(env_id, ctor_kwargs)
+    return env, params
+
+
 def _construct(
     env_id: str, cls: type, fixed: dict[str, Any], options: dict[str, Any], extra: str | None
 ) -> Environment:
@@ -110,13 +156,12 @@ def _raised_inside(error: BaseException, packages: tuple[str, ...]) -> bool:
 
 def unknown_id_message(env_id: Any) -> str:
     """Says an id is unknown, with the nearest ids and the ``gymnasium:`` prefix."""
-    import difflib
-
     near = difflib.get_close_matches(str(env_id), ENV_IDS, n=3, cutoff=0.5)
     hint = f" Did you mean {', '.join(near)}?" if near else ""
     return (
         f"unknown env_id {env_id!r}.{hint} Valid ids: {', '.join(ENV_IDS)}; any Gymnasium "
-        f"environment trains as 'gymnasium:<id>' (e.g. 'gymnasium:{env_id}')"
+        f"environment trains as 'gymnasium:<id>' (e.g. 'gymnasium:{env_id}'), any gymnax one "
+        f"as 'gymnax:<id>'"
     )
 
 
@@ -126,7 +171,8 @@ def check_param_values(env_id: str, env: Environment, params: Any, names: Any) -
     shapes. Raises ``ValueError`` naming the field and the value."""
     for name in names:  # as the params hold them (a name may become an index)
         _check_param(env_id, name, getattr(params, name))
-    env.check_params(params)  # the environment's own messages first, then the shapes
+    if hasattr(env, "check_params"):  # jaxdqn's environments; gymnax's have none
+        env.check_params(params)  # the environment's own messages first, then the shapes
     for name in names:
         _check_param_shape(env_id, name, getattr(params, name), getattr(env.default_params, name))
 
