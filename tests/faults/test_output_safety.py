@@ -479,3 +479,20 @@ def test_d10_an_evaluation_that_cannot_fit_is_refused_naming_the_time_limit():
     huge = jaxdqn.make("Tank-v0", max_steps_in_episode=2**31 - 1)
     with pytest.raises(MemoryError, match="max_steps_in_episode=2,147,483,647"):
         jaxdqn.evaluate(result, env=huge, episodes=2)
+
+
+def test_d10_a_seed_group_size_whose_padding_cannot_fit_is_refused_before_it_is_made():
+    import dataclasses
+
+    import jaxdqn
+
+    huge = 2**31 - 1
+    config = jaxdqn.DQNConfig(total_timesteps=60, learning_starts=20, net_arch=(4,))
+    with pytest.raises(MemoryError, match="padded to 2,147,483,647 by seed_group_size"):
+        jaxdqn.train(config.replace(seed_group_size=huge), "Tank-v0", seeds=2, progress=False)
+    with pytest.raises(MemoryError, match="padded to 2,147,483,647 by seed_group_size"):
+        jaxdqn.train(config.replace(seed_group_size=huge), "gymnasium:CartPole-v1", seeds=2)
+    result = jaxdqn.train(config.replace(seed_group_size=2), "gymnasium:CartPole-v1", seeds=2)
+    saved = dataclasses.replace(result, config=result.config.replace(seed_group_size=huge))
+    with pytest.raises(MemoryError, match="seed_group_size=2,147,483,647 pads 2 seeds"):
+        jaxdqn.evaluate(saved, episodes=2)

@@ -310,22 +310,55 @@ def _resident_bytes() -> int:
         return 0
 
 
-def check_memory(
-    plan: Plan, num_seeds: int, env_params: Any, device: jax.Device, num_places: int = 1
-) -> None:
-    """Refuse a run whose device state would not fit, naming the setting to lower.
+def padded_count(count: int, multiple: int) -> int:
+    """How many rows ``pad_index(count, multiple)`` holds, without making it."""
+    return -(-count // multiple) * multiple
 
-    ``num_places``: how many devices with their own memory share the seeds (CPU devices
-    share the host's memory: 1)."""
+
+def check_padding(num_seeds: int, group: int, bytes_per_seed: int, device: jax.Device) -> None:
+    """Refuse a ``seed_group_size`` (a saved run's, say) whose padding cannot fit in memory,
+    before the padded copies are made."""
+    padded = padded_count(num_seeds, group)
+    needed = 2 * padded * (bytes_per_seed + 8)  # the padded copies and their row index
+    available, what = available_memory(device)
+    if available is not None and needed > available // 2:
+        raise MemoryError(
+            f"seed_group_size={group:,} pads {num_seeds} seeds to {padded:,} copies, about "
+            f"{needed / 2**30:.1f} GiB; {what} has {available / 2**30:.1f} GiB: lower "
+            "seed_group_size"
+        )
+
+
+def check_memory(
+    plan: Plan,
+    num_seeds: int,
+    env_params: Any,
+    device: jax.Device,
+    num_places: int = 1,
+    multiple: int = 1,
+) -> None:
+    """Refuse a run whose device state would not fit, naming the setting to lower; called
+    before anything is allocated, padding included.
+
+    ``multiple``: the seeds are padded to a multiple of it (whole seed groups on every
+    device). ``num_places``: how many devices with their own memory share the seeds (CPU
+    devices share the host's memory: 1)."""
     per_seed, buffer = seed_state_bytes(plan, env_params)
-    group = min(plan.config.seed_group_size, num_seeds)
-    needed = per_seed * num_seeds / num_places + batch_bytes(plan) * group
+    padded = padded_count(num_seeds, multiple)
+    group = min(plan.config.seed_group_size, padded)
+    needed = per_seed * padded / num_places + batch_bytes(plan) * group
     available, what = available_memory(device)
     if available is None or needed * 1.25 <= available:
         return
+    seeds = f"{num_seeds} seeds" + (
+        f" padded to {padded:,} by seed_group_size={plan.config.seed_group_size:,}"
+        if padded != num_seeds
+        else ""
+    )
     raise MemoryError(
-        f"this run needs about {needed / 2**30:.2f} GiB per device ({num_seeds} seeds × "
+        f"this run needs about {needed / 2**30:.2f} GiB per device ({seeds} × "
         f"{per_seed / 2**20:.1f} MiB, of which the replay buffer is {buffer / 2**20:.1f} MiB "
         f"per seed, plus batches of {plan.batch_size}) but {available / 2**30:.2f} GiB is "
-        f"available ({what}): lower buffer_size, batch_size, the number of seeds or num_envs"
+        f"available ({what}): lower buffer_size, batch_size, seed_group_size, the number of "
+        "seeds or num_envs"
     )

@@ -232,7 +232,11 @@ class DeviceDriver:
         num_seeds, group = len(seeds), config.seed_group_size
         self.plan = make_plan(config, environment, env_params)
         self.mesh = device_mesh(options.devices, -(-num_seeds // group))
-        index = pad_index(num_seeds, group * self.mesh.devices.size)
+        device = self.mesh.devices.flat[0]
+        places = 1 if device.platform == "cpu" else self.mesh.devices.size
+        multiple = group * self.mesh.devices.size
+        check_memory(self.plan, num_seeds, env_params, device, places, multiple)
+        index = pad_index(num_seeds, multiple)
         say_padding(
             num_seeds, len(index), f"groups of {group} × {self.mesh.devices.size} device(s)"
         )
@@ -241,9 +245,6 @@ class DeviceDriver:
         per_seed_env = jax.tree.map(
             lambda x: np.broadcast_to(np.asarray(x), (len(index), *np.shape(x))), env_params
         )
-        device = self.mesh.devices.flat[0]
-        places = 1 if device.platform == "cpu" else self.mesh.devices.size
-        check_memory(self.plan, len(index), env_params, device, places)
         self.runner = DeviceRunner(self.plan, self.mesh)
         self.grouped_args = _grouped((seeds[index].astype(np.int32), hyper, per_seed_env), group)
         self.env_id, self.seeds, self.env_identity = env_id, seeds, env_identity

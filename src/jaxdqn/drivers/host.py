@@ -257,8 +257,11 @@ def evaluate_host(
     """
     if host_env.time_limit is None:
         raise ValueError(f"{host_env.name}: evaluation needs a time limit (max_episode_steps)")
-    greedy = greedy_fn(network_for(result.config, host_env), result.config.seed_group_size)
     seeds = np.asarray(result.seeds)
+    group = result.config.seed_group_size
+    param_bytes = sum(np.asarray(x).nbytes for x in jax.tree.leaves(result.params))
+    common.check_padding(len(seeds), group, param_bytes // max(1, len(seeds)), jax.devices()[0])
+    greedy = greedy_fn(network_for(result.config, host_env), group)
     reset_seeds = np.asarray(
         [
             [reset_seed(s, STREAM_EVAL, 2**30 + seed_offset, k) for k in range(episodes)]
@@ -312,13 +315,13 @@ class HostDriver:
         self.config, self.host_env, self.seeds = config, host_env, seeds
         self.vectorization = vectorization
         num_seeds, group = len(seeds), config.seed_group_size
-        self.index = common.pad_index(num_seeds, group)
-        common.say_padding(num_seeds, len(self.index), f"groups of {group}")
-        self.hyper_values = common.hyper_rows(config, num_seeds, hyper_overrides)
         # The device programs never touch the environment: a plan without it is their key.
         self.plan = dataclasses.replace(make_plan(config, host_env, host_env.params), env=None)
         devices = list(jax.devices() if options.devices is None else options.devices)
-        common.check_memory(self.plan, len(self.index), None, devices[0], 1)
+        common.check_memory(self.plan, num_seeds, None, devices[0], 1, group)
+        self.index = common.pad_index(num_seeds, group)
+        common.say_padding(num_seeds, len(self.index), f"groups of {group}")
+        self.hyper_values = common.hyper_rows(config, num_seeds, hyper_overrides)
         self.learners = GroupLearners(self.plan, devices, group, len(self.index) // group)
         self.eval_returns = np.full(
             (num_seeds, self.plan.num_evals, config.eval_episodes), np.nan, np.float32
