@@ -34,13 +34,14 @@ CLEANRL = DQNConfig(
     net_init="lecun",
 )
 
-#: The MinAtar paper's DQN, ``examples/dqn.py`` of kenjyoung/MinAtar: one 16-filter 3×3
-#: stride-1 VALID conv and a 128-unit layer (PyTorch's initialisation), centered RMSProp
-#: (lr 2.5e-4, squared-gradient decay 0.95, ε 0.01 added to the root, momentum 0.95), no
-#: gradient clipping, replay 100,000, batch 32, an update every frame, the target copied every
-#: 1,000 steps (every 1,000 updates, as the paper's, once learning has started), γ 0.99, the Huber loss, uniform-random actions for the first 5,000 frames,
-#: then ε 1 → 0.1 over the next 100,000; 5,000,000 frames. For another budget, keep
-#: ``exploration_fraction * total_timesteps`` at 100,000.
+#: The MinAtar paper's DQN, ``examples/dqn.py`` of kenjyoung/MinAtar (4241f24): one
+#: 16-filter 3×3 stride-1 VALID conv and a 128-unit layer (PyTorch's initialisation),
+#: centered RMSProp without momentum (lr 2.5e-4, squared-gradient decay 0.95, ε 0.01 added to
+#: the root), no gradient clipping, replay 100,000, batch 32, an update every frame, the
+#: target copied every 1,000 updates (every 1,000 steps once learning has started), γ 0.99,
+#: the Huber loss, uniform-random actions for the first 5,000 frames, then ε 1 → 0.1 over the
+#: next 100,000; 5,000,000 frames. For another budget, keep ``exploration_fraction *
+#: total_timesteps`` at 100,000.
 MINATAR = DQNConfig(
     total_timesteps=5_000_000,
     buffer_size=100_000,
@@ -60,7 +61,6 @@ MINATAR = DQNConfig(
     rmsprop_decay=0.95,
     rmsprop_centered=True,
     rmsprop_eps_in_sqrt=False,
-    rmsprop_momentum=0.95,
     adam_eps=0.01,
     max_grad_norm=math.inf,
     net_arch=(128,),

@@ -1,6 +1,6 @@
 """Every value of a preset equals its source's (copied here from the files, with their path
-and commit, so that a changed preset fails), and the momentum the MinAtar preset adds is
-PyTorch's."""
+and commit, so that a changed preset fails), and jaxdqn's RMSProp is PyTorch's, with and
+without momentum."""
 
 from __future__ import annotations
 
@@ -9,6 +9,7 @@ import math
 import jax.numpy as jnp
 import numpy as np
 import optax
+import pytest
 
 from jaxdqn import presets
 from jaxdqn.agents.dqn import make_optimizer
@@ -37,7 +38,10 @@ CLEANRL_FILE = {
     "random_warmup": False,  # ε-greedy from the first step
 }
 
-# kenjyoung/MinAtar examples/dqn.py @ 3f078e519398: the constants and optim.RMSprop(...).
+# kenjyoung/MinAtar examples/dqn.py @ 4241f24685622 (its newest): the constants and
+# optim.RMSprop(..., alpha=SQUARED_GRAD_MOMENTUM, centered=True, eps=MIN_SQUARED_GRAD), no
+# momentum: 3f078e5 passed GRAD_MOMENTUM = 0.95 for a month; 4241f24 deleted it again, and
+# the script before 3f078e5 defined it without passing it.
 NUM_FRAMES, FIRST_N_FRAMES, REPLAY_START_SIZE = 5000000, 100000, 5000
 MINATAR_FILE = {
     "batch_size": 32,  # BATCH_SIZE
@@ -50,7 +54,7 @@ MINATAR_FILE = {
     "exploration_final_eps": 0.1,  # END_EPSILON
     "exploration_initial_eps": 1.0,  # EPSILON
     "learning_rate": 0.00025,  # STEP_SIZE
-    "rmsprop_momentum": 0.95,  # GRAD_MOMENTUM
+    "rmsprop_momentum": 0.0,  # optim.RMSprop's default: no momentum argument
     "rmsprop_decay": 0.95,  # SQUARED_GRAD_MOMENTUM (alpha)
     "adam_eps": 0.01,  # MIN_SQUARED_GRAD (eps)
     "rmsprop_centered": True,
@@ -80,9 +84,11 @@ def test_every_minatar_value_is_the_files():
         assert getattr(presets.MINATAR, name) == value, name
 
 
-def test_rmsprop_momentum_is_pytorchs():
-    """PyTorch: b ← μb + g/(√(v − ḡ²) + ε), θ ← θ − lr·b (centered, as MinAtar's)."""
-    optimizer = make_optimizer(presets.MINATAR)
+@pytest.mark.parametrize("momentum", [0.0, 0.95])
+def test_rmsprop_is_pytorchs(momentum):
+    """PyTorch: b ← μb + g/(√(v − ḡ²) + ε), θ ← θ − lr·b (centered, as MinAtar's; μ = 0: b
+    is the scaled gradient itself)."""
+    optimizer = make_optimizer(presets.MINATAR.replace(rmsprop_momentum=momentum))
     params = {"w": jnp.array([0.5, -1.0])}
     state = optimizer.init(params)
     theta, square, mean, buf = np.array([0.5, -1.0]), np.zeros(2), np.zeros(2), np.zeros(2)
@@ -92,6 +98,6 @@ def test_rmsprop_momentum_is_pytorchs():
         g = np.array(g)
         square = 0.95 * square + 0.05 * g**2
         mean = 0.95 * mean + 0.05 * g
-        buf = 0.95 * buf + g / (np.sqrt(square - mean**2) + 0.01)
+        buf = momentum * buf + g / (np.sqrt(square - mean**2) + 0.01)
         theta = theta - 2.5e-4 * buf
         np.testing.assert_allclose(params["w"], theta, rtol=1e-6, atol=1e-8)
