@@ -21,7 +21,7 @@ import numpy as np
 from jaxdqn import process
 from jaxdqn.agents.dqn import epsilon_greedy
 from jaxdqn.config import SWEEPABLE_FIELDS, DQNConfig
-from jaxdqn.drivers import target_for
+from jaxdqn.drivers import check_params, target_for
 from jaxdqn.envs import record as env_record
 from jaxdqn.envs.from_gymnasium import is_gymnasium_spec, parse_spec
 from jaxdqn.inputs import check_count, resolve_seeds
@@ -111,14 +111,13 @@ def evaluate(
     check_count("episodes", episodes)
     check_count("seed_offset", seed_offset, minimum=0)
     _check_epsilon(epsilon)
-    spec = trained_env(result) if env is None else env
-    return target_for(spec).evaluate(result, episodes, seed_offset, float(epsilon))
+    target = _checked_target(result, env)
+    return target.evaluate(result, episodes, seed_offset, float(epsilon))
 
 
 def q_values(result: TrainResult, obs: Any, env: Any = None) -> np.ndarray:
     """Every seed's final ``Q(obs)``: ``obs [..., *obs_shape] -> [S, ..., num_actions]``."""
-    spec = trained_env(result) if env is None else env
-    return target_for(spec).q_values(result, obs)
+    return _checked_target(result, env).q_values(result, obs)
 
 
 def policy(
@@ -157,9 +156,16 @@ def seed_params(result: TrainResult, seed: int | None = None) -> Any:
     return jax.tree.map(lambda x: np.asarray(x)[index], result.params)
 
 
+def _checked_target(result: TrainResult, env: Any):
+    """Where ``result`` runs (``env``, by default the environment it trained on), once its
+    parameters are checked against that environment's network."""
+    target = target_for(trained_env(result) if env is None else env)
+    check_params(result, target)
+    return target
+
+
 def _network(result: TrainResult, env: Any):
-    spec = trained_env(result) if env is None else env
-    return target_for(spec).network(result.config)
+    return _checked_target(result, env).network(result.config)
 
 
 def sweep(

@@ -496,3 +496,40 @@ def test_d10_a_seed_group_size_whose_padding_cannot_fit_is_refused_before_it_is_
     saved = dataclasses.replace(result, config=result.config.replace(seed_group_size=huge))
     with pytest.raises(MemoryError, match="seed_group_size=2,147,483,647 pads 2 seeds"):
         jaxdqn.evaluate(saved, episodes=2)
+
+
+@pytest.mark.filterwarnings("ignore:this run was saved without its environment's parameters")
+def test_d11_saved_parameters_of_the_wrong_shape_are_refused_naming_the_parameter(tmp_path):
+    import numpy as np
+    from flax import serialization
+
+    import jaxdqn
+
+    saved = jaxdqn.TrainResult.load(SAVED)
+    params = serialization.to_state_dict(saved.params)
+    layer = params["params"]["Dense_0"]
+    layer["kernel"] = np.zeros((*np.shape(layer["kernel"])[:-1], 3), np.float32)
+    data = serialization.msgpack_serialize(params)
+    result = jaxdqn.TrainResult.load(_tampered(tmp_path, "params.msgpack", data))
+    for use in (jaxdqn.evaluate, lambda r: jaxdqn.q_values(r, np.zeros(3)), jaxdqn.policy):
+        with pytest.raises(ValueError, match=r"\['params'\]\['Dense_0'\]\['kernel'\] has shape"):
+            use(result)
+    del params["params"]["Dense_0"]
+    data = serialization.msgpack_serialize(params)
+    result = jaxdqn.TrainResult.load(_tampered(tmp_path / "2", "params.msgpack", data))
+    with pytest.raises(ValueError, match=r"has no parameter \['params'\]\['Dense_0'\]"):
+        jaxdqn.evaluate(result)
+
+
+@pytest.mark.parametrize(
+    "env",
+    [
+        {"kind": "jaxdqn", "id": "Tank-v0", "options": [1, 2]},
+        {"kind": "gymnasium", "id": "CartPole-v1", "kwargs": ["a"]},
+    ],
+)
+def test_d11_saved_env_options_that_are_not_named_values_are_refused(env):
+    from jaxdqn.envs import record
+
+    with pytest.raises(ValueError, match="not an object of named values"):
+        record.rebuild(env, None)

@@ -76,6 +76,12 @@ class DeviceTarget:
 
         return make_plan(config, self.environment, self.env_params).network
 
+    def observation(self, config: DQNConfig) -> tuple[tuple[int, ...], Any]:
+        from jaxdqn.learner import make_plan
+
+        plan = make_plan(config, self.environment, self.env_params)
+        return plan.obs_shape, plan.obs_dtype
+
 
 @dataclasses.dataclass(frozen=True)
 class HostTarget:
@@ -118,6 +124,36 @@ class HostTarget:
         from jaxdqn.drivers import host
 
         return host.network_for(config, self.host_env)
+
+    def observation(self, config: DQNConfig) -> tuple[tuple[int, ...], Any]:
+        return self.host_env.obs_shape, self.host_env.obs_dtype
+
+
+def check_params(result: TrainResult, target: DeviceTarget | HostTarget) -> None:
+    """Refuse, naming the parameter, a run whose parameters (a saved file's, say) do not have
+    the shapes the network of ``target`` needs, before anything applies them."""
+    import jax
+    import jax.numpy as jnp
+
+    obs_shape, obs_dtype = target.observation(result.config)
+    network = target.network(result.config)
+    dummy = jax.ShapeDtypeStruct((1, *obs_shape), obs_dtype)
+    expected = jax.eval_shape(network.init, jax.random.key(0), dummy)
+    num_seeds = len(result.seeds)
+    saved = dict(jax.tree_util.tree_flatten_with_path(result.params)[0])
+    wanted = dict(jax.tree_util.tree_flatten_with_path(expected)[0])
+    name = jax.tree_util.keystr
+    where = f"{target.env_id}: the run's parameters do not fit its network"
+    for path in sorted(set(saved) ^ set(wanted), key=name)[:1]:
+        has = "has no" if path in wanted else "has an extra"
+        raise ValueError(f"{where}: it {has} parameter {name(path)}")
+    for path, leaf in wanted.items():
+        shape = tuple(np.shape(saved[path]))
+        if shape != (num_seeds, *leaf.shape):
+            raise ValueError(
+                f"{where}: {name(path)} has shape {list(shape)}, the network needs "
+                f"{[num_seeds, *leaf.shape]} ({num_seeds} seeds)"
+            )
 
 
 def target_for(env: Any) -> DeviceTarget | HostTarget:

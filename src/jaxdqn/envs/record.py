@@ -59,7 +59,13 @@ def rebuild(record: dict[str, Any], params_state: Any) -> Any:
     if kind == "jaxdqn":
         from flax import serialization
 
-        environment, default = make(str(record["id"]), **dict(record.get("options") or {}))
+        options = record.get("options") or {}
+        if not isinstance(options, dict) or not all(isinstance(k, str) for k in options):
+            raise ValueError(
+                f"{record.get('id')}: the saved constructor options {options!r} are not an "
+                "object of named values"
+            )
+        environment, default = make(str(record["id"]), **options)
         if params_state is None:
             return environment, default
         try:
@@ -78,9 +84,15 @@ def rebuild(record: dict[str, Any], params_state: Any) -> Any:
                 f"the run was trained on 'gymnasium:{name}', whose module {module!r} a saved "
                 "run never imports; import it yourself or pass env=... to evaluate"
             )
-        if record.get("kwargs") is None:
+        kwargs = record.get("kwargs")
+        if kwargs is None:
             raise ValueError(f"gymnasium:{name}: its make kwargs were not saved; pass env=...")
-        return (f"gymnasium:{name}", dict(record["kwargs"]))
+        if not isinstance(kwargs, dict) or not all(isinstance(k, str) for k in kwargs):
+            raise ValueError(
+                f"gymnasium:{name}: the saved make kwargs {kwargs!r} are not an object of "
+                "named values"
+            )
+        return (f"gymnasium:{name}", dict(kwargs))
     if kind == "object":
         raise ValueError(
             f"the run was trained on a {record.get('class')} environment object, which a saved "
