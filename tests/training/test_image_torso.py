@@ -1,9 +1,8 @@
-"""The image torso (im2col ``Conv3x3Stride2``): the function of ``lax.conv_general_dilated``,
+"""The image torso (im2col ``ConvLayer``): the function of ``lax.conv_general_dilated``,
 the parameters of the ``nn.Conv`` torso it replaced, and training on images of every dtype."""
 
 from __future__ import annotations
 
-import flax.linen as nn
 import jax
 import jax.numpy as jnp
 import numpy as np
@@ -12,34 +11,15 @@ from flax import struct
 
 import jaxdqn
 from compare import assert_same_run
-from jaxdqn.agents.networks import INITS, QNetwork, layer_initializers
+from jaxdqn.agents.networks import INITS, QNetwork, flax_conv
 from jaxdqn.envs.core import Box, Environment, EnvParams, EnvState
 
 DTYPES = (jnp.uint8, jnp.bool_, jnp.float32)
 
 
-class OldQNetwork(QNetwork):
+def old_q_network(**fields) -> QNetwork:
     """The ``nn.Conv`` torso as it was before im2col (the reference for parameters)."""
-
-    @nn.compact
-    def __call__(self, obs: jax.Array) -> jax.Array:
-        x = obs.astype(jnp.float32)
-        if obs.dtype == jnp.uint8:
-            x = x / 255.0
-        batch_shape = x.shape[:-3]
-        x = x.reshape((-1, *x.shape[-3:]))
-        for channels in self.cnn_channels:
-            inits = layer_initializers(self.net_init, 9 * x.shape[-1])
-            x = nn.relu(nn.Conv(channels, (3, 3), strides=(2, 2), padding="SAME", **inits)(x))
-        x = x.reshape((*batch_shape, -1))
-        for width in self.net_arch:
-            x = nn.relu(nn.Dense(width, **layer_initializers(self.net_init, x.shape[-1]))(x))
-        head = layer_initializers(self.net_init, x.shape[-1])
-        if not self.dueling:
-            return nn.Dense(self.num_actions, **head)(x)
-        value = nn.Dense(1, **head)(x)
-        advantage = nn.Dense(self.num_actions, **head)(x)
-        return value + advantage - advantage.mean(axis=-1, keepdims=True)
+    return QNetwork(**fields, conv=flax_conv)
 
 
 def reference_q(params: dict, obs: jax.Array, num_convs: int, num_dense: int) -> jax.Array:
@@ -143,7 +123,7 @@ def test_init_gives_the_params_of_the_nn_conv_torso(net_init, shape, channels, d
     fields["net_init"] = net_init
     obs = jnp.zeros((1, *shape), jnp.uint8)
     new = QNetwork(**fields).init(jax.random.key(7), obs)
-    old = OldQNetwork(**fields).init(jax.random.key(7), obs)
+    old = old_q_network(**fields).init(jax.random.key(7), obs)
     assert jax.tree.structure(new) == jax.tree.structure(old)
     assert new["params"]["Conv_0"]["kernel"].shape == (3, 3, shape[-1], channels[0])
     for (path, a), b in zip(jax.tree.leaves_with_path(new), jax.tree.leaves(old), strict=True):
@@ -153,7 +133,7 @@ def test_init_gives_the_params_of_the_nn_conv_torso(net_init, shape, channels, d
     images = random_images(jax.random.key(8), (4, *shape), jnp.uint8)
     np.testing.assert_allclose(
         QNetwork(**fields).apply(old, images),
-        OldQNetwork(**fields).apply(old, images),
+        old_q_network(**fields).apply(old, images),
         rtol=1e-5,
         atol=1e-6,
     )

@@ -94,6 +94,13 @@ class ConvLayer(nn.Module):
         return y.reshape((*patches.shape[:-1], self.features))
 
 
+def flax_conv(features: int, *, kernel: int, stride: int, padding: str, **kwargs) -> nn.Module:
+    """``nn.Conv`` (``lax.conv_general_dilated``) as a ``QNetwork.conv``: the same parameters
+    as ``ConvLayer``, the same function to float32 rounding (``kwargs``: its ``name`` and
+    initialisers)."""
+    return nn.Conv(features, (kernel, kernel), (stride, stride), padding.upper(), **kwargs)
+
+
 def conv_specs(
     channels: Sequence[int], kernels: Sequence[int], strides: Sequence[int]
 ) -> list[tuple[int, int, int]]:
@@ -113,7 +120,9 @@ class QNetwork(nn.Module):
     pass through the convolutions ``cnn_channels`` × ``cnn_kernels`` × ``cnn_strides``
     (``cnn_padding`` "same" or "valid"; 3×3 stride-2 "same" by default) before the MLP. ``dueling``
     splits the last layer into a state value and mean-centred advantages (Wang et al., 2016).
-    ``net_init``: one of ``INITS``.
+    ``net_init``: one of ``INITS``. ``conv`` makes each conv layer, called as ``ConvLayer``
+    is (``conv(features, kernel=, stride=, padding=, name=, kernel_init=, bias_init=)``):
+    another way to apply the same parameters (``flax_conv``; a benchmark's candidates).
     """
 
     num_actions: int
@@ -125,6 +134,7 @@ class QNetwork(nn.Module):
     cnn_kernels: Sequence[int] = (3,)
     cnn_strides: Sequence[int] = (2,)
     cnn_padding: str = "same"
+    conv: Callable[..., nn.Module] = ConvLayer
 
     @nn.compact
     def __call__(self, obs: jax.Array) -> jax.Array:
@@ -137,13 +147,13 @@ class QNetwork(nn.Module):
             layers = conv_specs(self.cnn_channels, self.cnn_kernels, self.cnn_strides)
             for i, (channels, kernel, stride) in enumerate(layers):
                 inits = layer_initializers(self.net_init, kernel * kernel * x.shape[-1])
-                conv = ConvLayer(
+                conv = self.conv(
                     channels,
-                    **inits,
                     kernel=kernel,
                     stride=stride,
                     padding=self.cnn_padding,
                     name=f"Conv_{i}",
+                    **inits,
                 )
                 x = nn.relu(conv(x))
             x = x.reshape((*batch_shape, -1))
