@@ -29,19 +29,30 @@ from jaxdqn.results import TrainResult
 from jaxdqn.trainer import greedy_returns, init_seed, iteration
 
 
-def _group_chunk(plan: Plan, length: int) -> Callable:
-    """``(state [G], t0) -> (state, logs [L, G, ...])``: ``length`` steps of one group."""
+def device_chunk(step: Callable, length: int) -> Callable:
+    """``(block [groups, G, ...], t0) -> (block, logs [groups, L, G, ...])``: ``length`` steps
+    of ``step(seed_state, t) -> (seed_state, log)``, vmapped within a group, ``lax.map``-ped
+    over one device's groups."""
 
-    def run(group_state, t0):
+    def run_group(group_state, t0):
         def body(carry, _):
             t, s = carry
-            s, log = jax.vmap(lambda x: iteration(plan, x, t))(s)
+            s, log = jax.vmap(lambda x: step(x, t))(s)
             return (t + 1, s), log
 
         (_, group_state), logs = jax.lax.scan(body, (t0, group_state), None, length=length)
         return group_state, logs
 
-    return run
+    return lambda block, t0: jax.lax.map(lambda g: run_group(g, t0), block)
+
+
+def on_each_device(fn: Callable, args_per_device: Sequence[tuple]) -> list[Any]:
+    """``[fn(*args) for args in args_per_device]``, one thread per device's call, so that
+    every device's program is dispatched without waiting on another's (one: called here)."""
+    if len(args_per_device) == 1:
+        return [fn(*args_per_device[0])]
+    with ThreadPoolExecutor(len(args_per_device)) as pool:
+        return list(pool.map(lambda args: fn(*args), args_per_device))
 
 
 # --------------------------------------------------------------------------------------------
@@ -98,12 +109,6 @@ class DeviceRunner:
             )
         return jax.tree.unflatten(treedef, leaves)
 
-    def _on_each_device(self, fn: Callable, blocks: list[tuple]) -> list[Any]:
-        if len(blocks) == 1:
-            return [fn(*blocks[0])]
-        with ThreadPoolExecutor(len(blocks)) as pool:
-            return list(pool.map(lambda args: fn(*args), blocks))
-
     def put(self, tree: Any) -> Any:
         """Host arrays ``[num_groups, ...]`` (the same in every process) onto the mesh."""
         if jax.process_count() == 1:
@@ -117,7 +122,7 @@ class DeviceRunner:
 
     def init(self, seeds: np.ndarray, hyper: Hyper, env_params: Any) -> SeedState:
         blocks = self.local_blocks(self.put((seeds, hyper, env_params)))
-        return self.global_array(self._on_each_device(self._init, [tuple(b) for b in blocks]))
+        return self.global_array(on_each_device(self._init, [tuple(b) for b in blocks]))
 
     def abstract_state(self, seeds: np.ndarray, hyper: Hyper, env_params: Any) -> Any:
         """Shapes and dtypes of the global state ``init`` would make."""
@@ -138,16 +143,16 @@ class DeviceRunner:
         a copy of ``state.diverged`` that the next chunk's donation leaves readable.
         """
         if length not in self._chunks:
-            group_run = _group_chunk(self.plan, length)
+            chunk = device_chunk(lambda s, t: iteration(self.plan, s, t), length)
 
             def run_groups(block, t):
-                block, logs = jax.lax.map(lambda g: group_run(g, t), block)
+                block, logs = chunk(block, t)
                 return block, logs, block.diverged
 
             self._chunks[length] = jax.jit(run_groups, donate_argnums=0)
         fn = self._chunks[length]
         blocks = self.local_blocks(state)
-        outs = self._on_each_device(
+        outs = on_each_device(
             fn,
             [
                 (block, jax.device_put(jnp.int32(t0), device))
