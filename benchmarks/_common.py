@@ -1,4 +1,5 @@
-"""What every jaxdqn benchmark prints first, and how it writes its ``--json``.
+"""What every jaxdqn benchmark prints first, its shared arguments, how it writes its
+``--json``, and timed training runs.
 
 Imported by the scripts beside it (``python benchmarks/<name>.py`` puts this folder on the
 path). Importing it imports jaxdqn, so JAX starts with one CPU device per core.
@@ -6,6 +7,7 @@ path). Importing it imports jaxdqn, so JAX starts with one CPU device per core.
 
 from __future__ import annotations
 
+import argparse
 import dataclasses
 import json
 import os
@@ -95,6 +97,14 @@ def peak_rss_mib() -> float:
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
 
 
+def add_output_arguments(parser: argparse.ArgumentParser, quick: str | None) -> None:
+    """``--quick`` (a smoke run; ``quick`` says what it shrinks; None: no such option) and
+    ``--json PATH``, the arguments most benchmarks share."""
+    if quick is not None:
+        parser.add_argument("--quick", action="store_true", help=quick)
+    parser.add_argument("--json", metavar="PATH", help="write the numbers to this file")
+
+
 def write_json(path: str | None, data: dict[str, Any]) -> None:
     if not path:
         return
@@ -109,6 +119,7 @@ class TimedTrain:
     the ``learning_starts`` warm-up without updates."""
 
     result: Any
+    devices: int  # devices the run used (never more than seed groups)
     total_s: float  # the whole call, compilation included
     first_chunk_s: float
     timed_steps: int  # environment steps after the first chunk, summed over the seeds
@@ -127,6 +138,19 @@ class TimedTrain:
     def cpu_percent(self) -> float:
         return 100 * self.timed_cpu_s / self.timed_s if self.timed_s > 0 else float("nan")
 
+    def row_fields(self) -> dict[str, Any]:
+        """What a benchmark's row reports of the run: devices, the timed part's steps and
+        seconds, its rates, the first chunk's and the whole call's seconds."""
+        return {
+            "devices": self.devices,
+            "timed_steps": self.timed_steps,
+            "timed_s": self.timed_s,
+            "steps_per_s": self.steps_per_s,
+            "steps_per_cpu_s": self.steps_per_cpu_s,
+            "first_chunk_s": self.first_chunk_s,
+            "total_s": self.total_s,
+        }
+
 
 def timed_train(config: Any, env: Any, seeds: int) -> TimedTrain:
     """``jaxdqn.train(config, env, seeds)`` in chunks of a twentieth of the run (at least
@@ -144,8 +168,10 @@ def timed_train(config: Any, env: Any, seeds: int) -> TimedTrain:
     )
     total = time.perf_counter() - start
     (step0, time0, cpu0), (step1, time1, cpu1) = marks[0], marks[-1]
+    num_groups = -(-seeds // config.seed_group_size)
     return TimedTrain(
         result=result,
+        devices=min(len(jax.devices()), num_groups),
         total_s=total,
         first_chunk_s=time0 - start,
         timed_steps=(step1 - step0) * seeds,

@@ -43,7 +43,6 @@ import subprocess
 import sys
 import textwrap
 import time
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -57,6 +56,7 @@ from jaxdqn import DQNConfig
 from jaxdqn.agents.buffer import Batch
 from jaxdqn.agents.dqn import make_optimizer
 from jaxdqn.drivers.common import seed_state_bytes
+from jaxdqn.drivers.device import device_chunk, device_mesh, on_each_device
 from jaxdqn.inputs import resolve_env
 from jaxdqn.learner import gradient_update, make_plan
 
@@ -129,7 +129,6 @@ def run_training(
     run = _common.timed_train(config, env, seeds)
     _, environment, env_params = resolve_env(env)
     plan = make_plan(config, environment, env_params)
-    num_groups = -(-seeds // group)
     row = Row(
         section=section,
         env=env_name,
@@ -137,14 +136,8 @@ def run_training(
         group_size=group,
         train_freq=train_freq,
         steps_per_seed=steps,
-        devices=min(len(jax.devices()), num_groups),
-        timed_steps=run.timed_steps,
-        timed_s=run.timed_s,
-        steps_per_s=run.steps_per_s,
+        **run.row_fields(),
         cpu_percent=run.cpu_percent,
-        steps_per_cpu_s=run.steps_per_cpu_s,
-        first_chunk_s=run.first_chunk_s,
-        total_s=run.total_s,
         est_mib_per_seed=seed_state_bytes(plan, env_params)[0] / 2**20,
         peak_rss_mib=_common.peak_rss_mib(),
     )
@@ -155,92 +148,89 @@ def run_training(
 # -- the learner-only ceiling ---------------------------------------------------------------
 
 
+def random_batches(plan: Any, key: jax.Array, shape: tuple[int, ...]) -> Batch:
+    """Batches of random transitions ``[*shape, ...]`` of ``plan``'s observations."""
+    keys = jax.random.split(key, 4)
+    obs = lambda k: jax.random.normal(k, (*shape, *plan.obs_shape)).astype(plan.obs_dtype)  # noqa: E731
+    return Batch(
+        obs=obs(keys[0]),
+        action=jax.random.randint(keys[1], shape, 0, plan.num_actions),
+        returns=jax.random.uniform(keys[2], shape),
+        discount=jnp.full(shape, plan.config.gamma),
+        next_obs=obs(keys[3]),
+    )
+
+
+def ceiling_seed(plan: Any, seed: jax.Array, pool: int) -> dict[str, Any]:
+    """A seed's network, target, optimizer state and ``pool`` random batches."""
+    key_net, key_data = jax.random.split(jax.random.key(seed))
+    params = plan.network.init(key_net, jnp.zeros((1, *plan.obs_shape), plan.obs_dtype))
+    return {
+        "params": params,
+        "target_params": params,
+        "opt_state": make_optimizer(plan.config).init(params),
+        "batches": random_batches(plan, key_data, (pool, plan.batch_size)),
+    }
+
+
+def ceiling_update(
+    plan: Any, state: dict[str, Any], u: jax.Array, pool: int
+) -> tuple[dict[str, Any], None]:
+    """The learner's own update, on batch ``u % pool`` of those made once, not sampled (no
+    log: a step of ``device_chunk``)."""
+    batch = jax.tree.map(lambda x: x[u % pool], state["batches"])
+    params, opt_state, _, _ = gradient_update(
+        plan, state["params"], state["target_params"], state["opt_state"], batch
+    )
+    return {**state, "params": params, "opt_state": opt_state}, None
+
+
 def learner_ceiling(
     config: DQNConfig, plan: Any, seeds: int, updates: int, pool: int = 16
 ) -> tuple[float, float]:
-    """Gradient updates per second (and per CPU-second) over ``seeds`` seeds, grouped and
-    placed like the trainer.
+    """Gradient updates per second (and per CPU-second) over ``seeds`` seeds, grouped,
+    placed and dispatched like the device driver (``jaxdqn.drivers.device``).
 
     Each seed gets ``pool`` random batches once; update ``u`` uses batch ``u % pool``.
     """
     group = config.seed_group_size
-    devices = jax.devices()
     num_groups = -(-seeds // group)
-    devices = devices[: min(len(devices), num_groups)]
-    groups_per_device = -(-num_groups // len(devices))
-    network = plan.network
-    optimizer = make_optimizer(config)
-    batch_size = plan.batch_size
-
-    def init_seed(seed):
-        key_net, key_data = jax.random.split(jax.random.key(seed))
-        params = network.init(key_net, jnp.zeros((1, *plan.obs_shape), plan.obs_dtype))
-        keys = jax.random.split(key_data, 4)
-        shape = (pool, batch_size)
-        batches = Batch(
-            obs=jax.random.normal(keys[0], (*shape, *plan.obs_shape)).astype(plan.obs_dtype),
-            action=jax.random.randint(keys[1], shape, 0, plan.num_actions),
-            returns=jax.random.uniform(keys[2], shape),
-            discount=jnp.full(shape, config.gamma),
-            next_obs=jax.random.normal(keys[3], (*shape, *plan.obs_shape)).astype(plan.obs_dtype),
-        )
-        return {
-            "params": params,
-            "target_params": params,
-            "opt_state": optimizer.init(params),
-            "batches": batches,
-        }
-
-    def update(state, u):
-        # The learner's own update, on batches made once instead of sampled.
-        batch = jax.tree.map(lambda x: x[u % pool], state["batches"])
-        params, opt_state, _, _ = gradient_update(
-            plan, state["params"], state["target_params"], state["opt_state"], batch
-        )
-        return {**state, "params": params, "opt_state": opt_state}
-
+    devices = list(device_mesh(None, num_groups).devices.flat)
+    per_device = -(-num_groups // len(devices)) * group
     chunk = max(1, min(updates, 500))
     num_chunks = max(1, -(-updates // chunk))
-
-    def run_block(block, u0):
-        def run_group(group_state):
-            def body(carry, _):
-                u, s = carry
-                return (u + 1, jax.vmap(lambda x: update(x, u))(s)), None
-
-            (_, group_state), _ = jax.lax.scan(body, (u0, group_state), None, length=chunk)
-            return group_state
-
-        return jax.lax.map(run_group, block)
-
     init_block = jax.jit(
-        lambda ids: jax.lax.map(jax.vmap(init_seed), ids.reshape(groups_per_device, group))
+        lambda ids: jax.lax.map(
+            jax.vmap(lambda s: ceiling_seed(plan, s, pool)), ids.reshape(-1, group)
+        )
     )
-    run = jax.jit(run_block, donate_argnums=0)
-    per_device = groups_per_device * group
+    run_block = device_chunk(lambda s, u: ceiling_update(plan, s, u, pool), chunk)
+    run = jax.jit(lambda block, u0: run_block(block, u0)[0], donate_argnums=0)
     blocks = [
         init_block(jax.device_put(jnp.arange(per_device) + i * per_device, d))
         for i, d in enumerate(devices)
     ]
 
-    def drive(i, count):
-        block = blocks[i]
+    def drive(block: Any, device: jax.Device, count: int) -> Any:
         for c in range(count):
             # From the host straight to this device: a scalar made on the default device
             # would wait behind that device's running chunk.
-            block = run(block, jax.device_put(np.int32(c * chunk), devices[i]))
-        jax.block_until_ready(block)
-        blocks[i] = block
+            block = run(block, jax.device_put(np.int32(c * chunk), device))
+        return jax.block_until_ready(block)
 
-    with ThreadPoolExecutor(len(devices)) as pool_:
-        list(pool_.map(lambda i: drive(i, 1), range(len(devices))))  # compile
-        start = time.perf_counter()
-        list(pool_.map(lambda i: drive(i, 1), range(len(devices))))
-        # At least MIN_TIMED_S of timed work, however few updates the full run had.
-        num_chunks = max(num_chunks, math.ceil(MIN_TIMED_S / (time.perf_counter() - start)))
-        start, cpu_start = time.perf_counter(), _common.cpu_seconds()
-        list(pool_.map(lambda i: drive(i, num_chunks), range(len(devices))))
-        elapsed, cpu = time.perf_counter() - start, _common.cpu_seconds() - cpu_start
+    def drive_all(count: int) -> None:
+        blocks[:] = on_each_device(
+            drive, [(b, d, count) for b, d in zip(blocks, devices, strict=True)]
+        )
+
+    drive_all(1)  # compile
+    start = time.perf_counter()
+    drive_all(1)
+    # At least MIN_TIMED_S of timed work, however few updates the full run had.
+    num_chunks = max(num_chunks, math.ceil(MIN_TIMED_S / (time.perf_counter() - start)))
+    start, cpu_start = time.perf_counter(), _common.cpu_seconds()
+    drive_all(num_chunks)
+    elapsed, cpu = time.perf_counter() - start, _common.cpu_seconds() - cpu_start
     # Padding seeds compute too (as in the trainer); the rate counts real seeds only.
     done = seeds * num_chunks * chunk
     return done / elapsed, done / cpu
@@ -328,8 +318,7 @@ REJAX_SCRIPT = textwrap.dedent(
         train = jax.jit(jax.vmap(algo.train))
         keys = jax.random.split(jax.random.key(0), per * len(devices))
         blocks = [jax.device_put(keys[i * per:(i + 1) * per], d) for i, d in enumerate(devices)]
-        from concurrent.futures import ThreadPoolExecutor
-        def go(b):
+                def go(b):
             return jax.block_until_ready(train(b))
         def cpu():
             usage = resource.getrusage(resource.RUSAGE_SELF)
@@ -481,7 +470,7 @@ def run_peers(
 # -- main -----------------------------------------------------------------------------------
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=list(DEFAULT_SEEDS))
     parser.add_argument("--envs", nargs="+", default=["Tank-v0", "CartPole-v1"])
@@ -513,21 +502,156 @@ def main(argv: list[str] | None = None) -> int:
         action="store_true",
         help="rejax also gets jaxdqn's unrolled threefry lowering (default: rejax as shipped)",
     )
-    parser.add_argument("--quick", action="store_true", help="smoke run: tiny everything")
-    parser.add_argument("--json", help="write the numbers to this file")
-    args = parser.parse_args(argv)
+    _common.add_output_arguments(parser, quick="smoke run: tiny everything")
+    return parser
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    args = build_parser().parse_args(argv)
     if args.quick:
         args.seeds, args.envs, args.train_freqs = [1, 8], ["Tank-v0"], [1]
         args.steps_per_seed, args.group_sizes, args.group_seeds = 2_000, [4, 8], 16
         args.group_steps, args.peers_seeds = 1_000, [1, 8]
+    return args
 
-    def steps_for(seeds: int) -> int:
-        return args.steps_per_seed or default_steps_per_seed(seeds)
 
-    def peer_steps(name: str, seeds: int) -> int:
-        # rejax's own setting learns from 1,000 steps on: give it a few thousand more.
-        return max(steps_for(seeds), 6_000) if name == "rejax" else steps_for(seeds)
+def steps_for(args: argparse.Namespace, seeds: int) -> int:
+    return args.steps_per_seed or default_steps_per_seed(seeds)
 
+
+def peer_steps(args: argparse.Namespace, name: str, seeds: int) -> int:
+    # rejax's own setting learns from 1,000 steps on: give it a few thousand more.
+    return max(steps_for(args, seeds), 6_000) if name == "rejax" else steps_for(args, seeds)
+
+
+class Measurements:
+    """The rows measured so far; a setting measured once (in another section) is reused."""
+
+    def __init__(self, learner: bool):
+        self.learner = learner  # add the learner-only ceiling to every row
+        self.rows: list[Row] = []
+        self._measured: dict[tuple, Row] = {}
+
+    def measure(
+        self,
+        section: str,
+        env_name: str,
+        seeds: int,
+        tf: int,
+        group: int,
+        steps: int,
+        setting: dict[str, Any] | None = None,
+    ) -> Row:
+        """The row of one setting, printed and kept under ``section``."""
+        key = (env_name, seeds, tf, group, steps, json.dumps(setting, sort_keys=True))
+        if key in self._measured:
+            row = Row(**{**asdict(self._measured[key]), "section": section})
+        else:
+            row, config, plan = run_training(section, env_name, seeds, tf, group, steps, setting)
+            if self.learner:
+                add_ceiling(row, config, plan)
+            self._measured[key] = row
+        print_rows([row])
+        sys.stdout.flush()
+        self.rows.append(row)
+        return row
+
+    def section(self, name: str) -> list[Row]:
+        return [r for r in self.rows if r.section == name]
+
+
+def print_summary(rows: list[Row]) -> None:
+    print("\n### summary")
+    print_rows(rows)
+    print_legend()
+
+
+def seeds_section(measurements: Measurements, args: argparse.Namespace) -> None:
+    print("## 1. env-steps/s against seeds (G = 8)")
+    for env_name in args.envs:
+        for tf in args.train_freqs:
+            for seeds in args.seeds:
+                measurements.measure("seeds", env_name, seeds, tf, 8, steps_for(args, seeds))
+    print_summary(measurements.section("seeds"))
+
+
+def group_size_section(measurements: Measurements, args: argparse.Namespace) -> None:
+    print(f"\n## 2. seed_group_size at {args.group_seeds} seeds, Tank-v0, train_freq 1")
+    for group in args.group_sizes:
+        measurements.measure("group_size", "Tank-v0", args.group_seeds, 1, group, args.group_steps)
+    group_rows = measurements.section("group_size")
+    print_summary(group_rows)
+    best = max(group_rows, key=lambda r: r.steps_per_s)
+    best_cpu = max(group_rows, key=lambda r: r.steps_per_cpu_s)
+    print(
+        f"fastest: G = {best.group_size} ({best.steps_per_s:,.0f} env-steps/s); per "
+        f"CPU-second: G = {best_cpu.group_size} ({best_cpu.steps_per_cpu_s:,.0f})"
+    )
+
+
+def peers_section(measurements: Measurements, args: argparse.Namespace) -> dict[str, Any]:
+    """Every ``--peers-settings`` entry: rejax's rows beside jaxdqn's, by setting name."""
+    peers: dict[str, Any] = {}
+    for name in args.peers_settings:
+        result = peer_setting(measurements, args, name)
+        if result is not None:
+            peers[name] = result
+    return peers
+
+
+def peer_setting(
+    measurements: Measurements, args: argparse.Namespace, name: str
+) -> dict[str, Any] | None:
+    """rejax's rows of one setting (None if its run failed), each with jaxdqn's rates added."""
+    sides = PEER_SETTINGS[name]
+    print(f"\n## 3. peers: rejax DQN on CartPole-v1, setting {name!r}")
+    print(f"rejax: {sides['rejax']}\njaxdqn: {sides['jaxdqn']}")
+    result = run_peers(
+        args.peers_seeds,
+        [peer_steps(args, name, s) for s in args.peers_seeds],
+        sides["rejax"],
+        args.peers_timeout,
+        cap_buffer=not args.peers_full_buffer,
+        unrolled_threefry=args.peers_unrolled_threefry,
+    )
+    if result is None:
+        return None
+    print(
+        f"rejax venv: {result['versions']}, devices {result['devices']}, threefry "
+        + ("unrolled (jaxdqn's lowering)" if result["unrolled_threefry"] else "as shipped")
+        + f", XLA_FLAGS {result['xla_flags']!r}"
+    )
+    print(
+        f"{'seeds':>5} {'rejax st/s':>10} {'jaxdqn st/s':>11} {'jaxdqn/rejax':>12} "
+        f"{'rejax st/CPU-s':>14} {'jaxdqn st/CPU-s':>15} {'per CPU-s':>9}"
+    )
+    fields = dict(sides["jaxdqn"])
+    tf = fields.pop("train_freq")
+    for p in result["rows"]:
+        ours = measurements.measure(
+            f"peers:{name}", "CartPole-v1", p["seeds"], tf, 8, p["steps_per_seed"], fields or None
+        )
+        p["jaxdqn_steps_per_s"] = ours.steps_per_s
+        p["jaxdqn_steps_per_cpu_s"] = ours.steps_per_cpu_s
+        print(
+            f"{p['seeds']:>5} {p['steps_per_s']:>10,.0f} {ours.steps_per_s:>11,.0f} "
+            f"{ours.steps_per_s / p['steps_per_s']:>12.2f} {p['steps_per_cpu_s']:>14,.0f} "
+            f"{ours.steps_per_cpu_s:>15,.0f} "
+            f"{ours.steps_per_cpu_s / p['steps_per_cpu_s']:>9.2f}"
+        )
+    print(
+        "rejax: one jit of vmap(DQN.train) per device (its seeds split evenly over the "
+        "devices, no padding), timed over the whole second call (compiled, its "
+        "fill_buffer phase included); jaxdqn: rates after the first chunk "
+        "(compile and learning_starts excluded). rejax's buffer_size per row: "
+        + ", ".join(f"{p['buffer_size']:,}" for p in result["rows"])
+        + (" (the setting's)" if args.peers_full_buffer else " (capped at the run length)")
+    )
+    return result
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
     info = _common.machine_info(extra_packages=("gymnax",))
     _common.print_header("Training throughput: jaxdqn.train against the number of seeds", info)
     print(
@@ -537,113 +661,13 @@ def main(argv: list[str] | None = None) -> int:
         "ceiling, both in env-steps/s."
     )
     print(flush=True)
-
-    rows: list[Row] = []
-    measured: dict[tuple, Row] = {}
-
-    def measure(
-        section: str,
-        env_name: str,
-        seeds: int,
-        tf: int,
-        group: int,
-        steps: int,
-        setting: dict[str, Any] | None = None,
-    ) -> Row:
-        key = (env_name, seeds, tf, group, steps, json.dumps(setting, sort_keys=True))
-        if key in measured:
-            row = Row(**{**asdict(measured[key]), "section": section})
-        else:
-            row, config, plan = run_training(section, env_name, seeds, tf, group, steps, setting)
-            if not args.no_learner:
-                add_ceiling(row, config, plan)
-            measured[key] = row
-        print_rows([row])
-        sys.stdout.flush()
-        rows.append(row)
-        return row
-
-    print("## 1. env-steps/s against seeds (G = 8)")
-    for env_name in args.envs:
-        for tf in args.train_freqs:
-            for seeds in args.seeds:
-                measure("seeds", env_name, seeds, tf, 8, steps_for(seeds))
-    print("\n### summary")
-    print_rows([r for r in rows if r.section == "seeds"])
-    print_legend()
-
+    measurements = Measurements(learner=not args.no_learner)
+    seeds_section(measurements, args)
     if args.group_sizes:
-        print(f"\n## 2. seed_group_size at {args.group_seeds} seeds, Tank-v0, train_freq 1")
-        for group in args.group_sizes:
-            measure("group_size", "Tank-v0", args.group_seeds, 1, group, args.group_steps)
-        group_rows = [r for r in rows if r.section == "group_size"]
-        print("\n### summary")
-        print_rows(group_rows)
-        print_legend()
-        best = max(group_rows, key=lambda r: r.steps_per_s)
-        best_cpu = max(group_rows, key=lambda r: r.steps_per_cpu_s)
-        print(
-            f"fastest: G = {best.group_size} ({best.steps_per_s:,.0f} env-steps/s); per "
-            f"CPU-second: G = {best_cpu.group_size} ({best_cpu.steps_per_cpu_s:,.0f})"
-        )
-
-    peers: dict[str, Any] = {}
-    if args.peers:
-        for name in args.peers_settings:
-            sides = PEER_SETTINGS[name]
-            print(f"\n## 3. peers: rejax DQN on CartPole-v1, setting {name!r}")
-            print(f"rejax: {sides['rejax']}\njaxdqn: {sides['jaxdqn']}")
-            steps_list = [peer_steps(name, s) for s in args.peers_seeds]
-            result = run_peers(
-                args.peers_seeds,
-                steps_list,
-                sides["rejax"],
-                args.peers_timeout,
-                cap_buffer=not args.peers_full_buffer,
-                unrolled_threefry=args.peers_unrolled_threefry,
-            )
-            if result is None:
-                continue
-            peers[name] = result
-            print(
-                f"rejax venv: {result['versions']}, devices {result['devices']}, threefry "
-                + ("unrolled (jaxdqn's lowering)" if result["unrolled_threefry"] else "as shipped")
-                + f", XLA_FLAGS {result['xla_flags']!r}"
-            )
-            print(
-                f"{'seeds':>5} {'rejax st/s':>10} {'jaxdqn st/s':>11} {'jaxdqn/rejax':>12} "
-                f"{'rejax st/CPU-s':>14} {'jaxdqn st/CPU-s':>15} {'per CPU-s':>9}"
-            )
-            for p in result["rows"]:
-                fields = dict(sides["jaxdqn"])
-                tf = fields.pop("train_freq")
-                ours = measure(
-                    f"peers:{name}",
-                    "CartPole-v1",
-                    p["seeds"],
-                    tf,
-                    8,
-                    p["steps_per_seed"],
-                    fields or None,
-                )
-                p["jaxdqn_steps_per_s"] = ours.steps_per_s
-                p["jaxdqn_steps_per_cpu_s"] = ours.steps_per_cpu_s
-                print(
-                    f"{p['seeds']:>5} {p['steps_per_s']:>10,.0f} {ours.steps_per_s:>11,.0f} "
-                    f"{ours.steps_per_s / p['steps_per_s']:>12.2f} {p['steps_per_cpu_s']:>14,.0f} "
-                    f"{ours.steps_per_cpu_s:>15,.0f} "
-                    f"{ours.steps_per_cpu_s / p['steps_per_cpu_s']:>9.2f}"
-                )
-            print(
-                "rejax: one jit of vmap(DQN.train) per device (its seeds split evenly over the "
-                "devices, no padding), timed over the whole second call (compiled, its "
-                "fill_buffer phase included); jaxdqn: rates after the first chunk "
-                "(compile and learning_starts excluded). rejax's buffer_size per row: "
-                + ", ".join(f"{p['buffer_size']:,}" for p in result["rows"])
-                + (" (the setting's)" if args.peers_full_buffer else " (capped at the run length)")
-            )
-
+        group_size_section(measurements, args)
+    peers = peers_section(measurements, args) if args.peers else {}
     print(f"\npeak RSS {_common.peak_rss_mib():.0f} MiB; {_common.load_now()}")
+    rows = measurements.rows
     _common.write_json(
         args.json,
         {
