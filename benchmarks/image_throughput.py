@@ -15,17 +15,19 @@ dense (64, 64), 10 actions, ``net_init="torch"``.
    is excluded (a warm-up call); the contenders' timed calls alternate in rounds, so that load
    from other processes falls on them alike; the best round is reported, per wall second and
    per CPU-second (XLA:CPU may run independent ops of one computation on a second thread).
-   Torsos, all with ``nn.Conv``'s parameters (``Conv_i/kernel [3, 3, C, F]``, ``bias [F]``;
-   checked: the same parameters for the same key, and the same Q-values to float32 rounding):
+   Torsos, each ``QNetwork`` with another ``conv`` layer factory, all with ``nn.Conv``'s
+   parameters (``Conv_i/kernel [3, 3, C, F]``, ``bias [F]``; checked: the same parameters for
+   the same key, and the same Q-values to float32 rounding):
 
-   - ``nn.Conv (before)``: flax's convolution (``lax.conv_general_dilated``). Under ``vmap``
+   - ``nn.Conv (before)``: flax's convolution (``lax.conv_general_dilated``,
+     ``agents.networks.flax_conv``). Under ``vmap``
      with per-seed kernels it becomes a grouped convolution (one group per seed).
    - ``im2col: lax patches``: ``lax.conv_general_dilated_patches`` (features ordered
      ``(C, kh, kw)``, so the kernel is transposed) times the flattened kernel.
    - ``space-to-depth``: the padded image as 2×2 blocks (4·C channels), then a 2×2 stride-1
      convolution as 4 slices times a zero-padded 4×4 kernel (16·C features instead of 9·C).
    - ``im2col: slices (jaxdqn)``: ``QNetwork`` itself: 9 strided slices times the flattened
-     kernel (``agents.networks.Conv3x3Stride2``).
+     kernel (``agents.networks.ConvLayer``).
    - ``PyTorch``: the same network in PyTorch (``torch.set_num_threads(1)``, NCHW, one seed):
      the same update (Huber loss, target forward under ``no_grad``, ``clip_grad_norm_``,
      ``torch.optim.Adam``), its weights copied from jaxdqn's and its Q-values checked equal.
@@ -49,7 +51,7 @@ import itertools
 import statistics
 import sys
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 from typing import Any
@@ -64,7 +66,7 @@ import _common
 import jaxdqn
 from jaxdqn.agents.buffer import Batch
 from jaxdqn.agents.dqn import dqn_loss, make_optimizer
-from jaxdqn.agents.networks import QNetwork, layer_initializers, q_network
+from jaxdqn.agents.networks import ConvLayer, flax_conv, q_network
 from jaxdqn.experiments.reach_er_tn import SCALES
 
 CONFIG, IMAGE_SIZE = SCALES["full"]
@@ -124,46 +126,29 @@ class CandidateConv(nn.Module):
         return self.conv_fn(x, kernel) + bias
 
 
-class CandidateQNetwork(QNetwork):
-    """``QNetwork`` (no dueling) with another torso: ``"nn.Conv"`` or a ``CandidateConv``."""
+def candidate_conv(conv_fn: Callable) -> Callable[..., nn.Module]:
+    """A ``QNetwork.conv`` whose layers apply ``nn.Conv``'s parameters by ``conv_fn(x, kernel)``
+    (3×3, stride 2, ``SAME``: the only convolution the candidates compute)."""
 
-    torso: str = "nn.Conv"
+    def make(features: int, *, kernel: int, stride: int, padding: str, **kwargs) -> nn.Module:
+        assert (kernel, stride, padding) == (3, 2, "same"), (kernel, stride, padding)
+        return CandidateConv(features, conv_fn=conv_fn, **kwargs)
 
-    @nn.compact
-    def __call__(self, obs: jax.Array) -> jax.Array:
-        x = obs.astype(jnp.float32)
-        if obs.dtype == jnp.uint8:
-            x = x / 255.0
-        batch_shape = x.shape[:-3]
-        x = x.reshape((-1, *x.shape[-3:]))
-        for i, channels in enumerate(self.cnn_channels):
-            inits = layer_initializers(self.net_init, 9 * x.shape[-1])
-            name = f"Conv_{i}"
-            if self.torso == "nn.Conv":
-                conv = nn.Conv(channels, (3, 3), (2, 2), "SAME", **inits, name=name)
-            else:
-                conv = CandidateConv(
-                    channels, **inits, conv_fn=CANDIDATE_CONVS[self.torso], name=name
-                )
-            x = nn.relu(conv(x))
-        x = x.reshape((*batch_shape, -1))
-        for width in self.net_arch:
-            x = nn.relu(nn.Dense(width, **layer_initializers(self.net_init, x.shape[-1]))(x))
-        return nn.Dense(self.num_actions, **layer_initializers(self.net_init, x.shape[-1]))(x)
+    return make
 
 
-CANDIDATE_CONVS = {"lax patches": conv_lax_patches, "space-to-depth": conv_space_to_depth}
 OLD, NEW = "nn.Conv (before)", "im2col: slices (jaxdqn)"
-TORSOS = (OLD, "im2col: lax patches", "space-to-depth", NEW)
+TORSOS = {
+    OLD: flax_conv,
+    "im2col: lax patches": candidate_conv(conv_lax_patches),
+    "space-to-depth": candidate_conv(conv_space_to_depth),
+    NEW: ConvLayer,
+}
+TORCH = "PyTorch, 1 thread"
 
 
 def network(torso: str) -> nn.Module:
-    new = q_network(CONFIG, NUM_ACTIONS, image=True)
-    if torso == NEW:
-        return new
-    fields = {f: getattr(new, f) for f in ("num_actions", "net_arch", "cnn_channels", "net_init")}
-    name = "nn.Conv" if torso == OLD else torso.removeprefix("im2col: ")
-    return CandidateQNetwork(**fields, image=True, torso=name)
+    return q_network(CONFIG, NUM_ACTIONS, image=True).clone(conv=TORSOS[torso])
 
 
 def random_batches(key: jax.Array, shape: Sequence[int]) -> Batch:
@@ -330,7 +315,7 @@ def torch_contender() -> tuple[Contender, float]:
 
     start = time.perf_counter()
     call()
-    contender = Contender("PyTorch, 1 thread", 1, call)
+    contender = Contender(TORCH, 1, call)
     contender.compile_s = time.perf_counter() - start
     return contender, delta
 
@@ -394,19 +379,7 @@ def run_training(env_id: str, seeds: int, steps: int) -> TrainRow:
     config = CONFIG.replace(total_timesteps=steps)
     env = jaxdqn.make(env_id, image_size=IMAGE_SIZE) if env_id == "ReachImage-v0" else env_id
     run = _common.timed_train(config, env, seeds)
-    groups = -(-seeds // config.seed_group_size)
-    return TrainRow(
-        env=env_id,
-        seeds=seeds,
-        steps_per_seed=steps,
-        devices=min(len(jax.devices()), groups),
-        timed_steps=run.timed_steps,
-        timed_s=run.timed_s,
-        steps_per_s=run.steps_per_s,
-        steps_per_cpu_s=run.steps_per_cpu_s,
-        first_chunk_s=run.first_chunk_s,
-        total_s=run.total_s,
-    )
+    return TrainRow(env=env_id, seeds=seeds, steps_per_seed=steps, **run.row_fields())
 
 
 # -- printing -----------------------------------------------------------------------------------
@@ -422,29 +395,51 @@ def cpu_model() -> str:
     return "unknown"
 
 
+def markdown_table(headers: Sequence[str], rows: Iterable[Sequence[str]]) -> None:
+    """A markdown table: the first column left-aligned, the others right-aligned."""
+    print("| " + " | ".join(headers) + " |")
+    print("|---|" + "---:|" * (len(headers) - 1))
+    for row in rows:
+        print("| " + " | ".join(row) + " |")
+
+
 def print_update_table(rows: list[UpdateRow]) -> None:
-    print(
-        "| torso | seeds | seed-updates/s | median | per CPU-s | CPU% | compile+1st call s |\n"
-        "|---|---:|---:|---:|---:|---:|---:|"
+    markdown_table(
+        ("torso", "seeds", "seed-updates/s", "median", "per CPU-s", "CPU%", "compile+1st call s"),
+        (
+            (
+                r.torso,
+                f"{r.seeds}",
+                f"{r.updates_per_s:,.1f}",
+                f"{r.median_updates_per_s:,.1f}",
+                f"{r.updates_per_cpu_s:,.1f}",
+                f"{r.cpu_percent:.0f}",
+                f"{r.compile_s:.1f}",
+            )
+            for r in rows
+        ),
     )
-    for r in rows:
-        print(
-            f"| {r.torso} | {r.seeds} | {r.updates_per_s:,.1f} | {r.median_updates_per_s:,.1f} | "
-            f"{r.updates_per_cpu_s:,.1f} | {r.cpu_percent:.0f} | {r.compile_s:.1f} |"
-        )
 
 
 def print_train_table(rows: list[TrainRow]) -> None:
-    print(
-        "| env | seeds | steps/seed | devices | env-steps/s | per CPU-s | timed s | "
-        "first chunk s | total s |\n|---|---:|---:|---:|---:|---:|---:|---:|---:|"
+    headers = ("env", "seeds", "steps/seed", "devices", "env-steps/s", "per CPU-s", "timed s")
+    markdown_table(
+        (*headers, "first chunk s", "total s"),
+        (
+            (
+                r.env,
+                f"{r.seeds}",
+                f"{r.steps_per_seed:,}",
+                f"{r.devices}",
+                f"{r.steps_per_s:,.0f}",
+                f"{r.steps_per_cpu_s:,.0f}",
+                f"{r.timed_s:.1f}",
+                f"{r.first_chunk_s:.1f}",
+                f"{r.total_s:.1f}",
+            )
+            for r in rows
+        ),
     )
-    for r in rows:
-        print(
-            f"| {r.env} | {r.seeds} | {r.steps_per_seed:,} | {r.devices} | {r.steps_per_s:,.0f} | "
-            f"{r.steps_per_cpu_s:,.0f} | {r.timed_s:.1f} | {r.first_chunk_s:.1f} | "
-            f"{r.total_s:.1f} |"
-        )
 
 
 def ratio_line(label: str, value: float, target: str | None, met: bool) -> dict[str, Any]:
@@ -453,7 +448,7 @@ def ratio_line(label: str, value: float, target: str | None, met: bool) -> dict[
     return {"label": label, "value": value, "target": target, "met": met if target else None}
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--seeds", type=int, nargs="+", default=[1, 8], help="update section")
     parser.add_argument("--rounds", type=int, default=5, help="timed rounds per contender")
@@ -474,8 +469,12 @@ def main(argv: list[str] | None = None) -> int:
         help="Reach-v0 runs this many times the steps (its rate is ~70x higher: seconds timed)",
     )
     parser.add_argument("--no-torch", action="store_true", help="skip PyTorch")
-    parser.add_argument("--quick", action="store_true", help="smoke run: 1 round, short runs")
-    parser.add_argument("--json", help="write the numbers to this file")
+    _common.add_output_arguments(parser, quick="smoke run: 1 round, short runs")
+    return parser
+
+
+def parse_args(argv: list[str] | None) -> argparse.Namespace:
+    parser = build_parser()
     args = parser.parse_args(argv)
     if args.quick:
         args.rounds, args.round_s = 1, 0.5
@@ -484,11 +483,11 @@ def main(argv: list[str] | None = None) -> int:
         args.train_steps *= len(args.train_seeds)
     if len(args.train_steps) != len(args.train_seeds):
         parser.error("--train-steps: one value, or one per --train-seeds entry")
+    return args
 
-    info = _common.machine_info(extra_packages=("torch",))
-    _common.print_header("Image Q-network: update rate of the torsos, and training", info)
+
+def print_setup(args: argparse.Namespace, device: jax.Device) -> None:
     print(f"CPU model: {cpu_model()}")
-    device = jax.devices()[0]
     print(
         f"network: {OBS_SHAPE} uint8 -> conv {CONFIG.cnn_channels} 3x3/2 SAME -> dense "
         f"{CONFIG.net_arch} -> {NUM_ACTIONS} actions (reach_er_tn full scale); batch "
@@ -499,6 +498,12 @@ def main(argv: list[str] | None = None) -> int:
     )
     print(flush=True)
 
+
+def update_section(
+    args: argparse.Namespace, device: jax.Device
+) -> tuple[float, float, list[UpdateRow]]:
+    """The torsos checked and timed: the largest |ΔQ| of the JAX torsos and of PyTorch (nan
+    without it), and the rows."""
     delta = check_torsos()
     print(f"check: every JAX torso has jaxdqn's parameters; max |ΔQ| = {delta:.1e}")
     contenders = []
@@ -512,8 +517,10 @@ def main(argv: list[str] | None = None) -> int:
         contenders.append(torch_c)
         print(f"check: PyTorch's network with jaxdqn's weights: max |ΔQ| = {torch_delta:.1e}")
     time_rounds(contenders, args.rounds, args.round_s)
-    update_rows = [update_row(c) for c in contenders]
+    return delta, torch_delta, [update_row(c) for c in contenders]
 
+
+def training_section(args: argparse.Namespace) -> list[TrainRow]:
     train_rows = []
     for seeds, steps in zip(args.train_seeds, args.train_steps, strict=True):
         for env_id, env_steps in (
@@ -522,14 +529,10 @@ def main(argv: list[str] | None = None) -> int:
         ):
             print(f"training {env_id}, {seeds} seeds × {env_steps:,} steps ...", flush=True)
             train_rows.append(run_training(env_id, seeds, env_steps))
+    return train_rows
 
-    print("\n## Update rate (seed-updates/s: updates × seeds per second)\n")
-    print_update_table(update_rows)
-    if train_rows:
-        print("\n## Training (jaxdqn.train, env-steps/s summed over seeds)\n")
-        print_train_table(train_rows)
 
-    print("\n## Ratios\n")
+def update_ratios(args: argparse.Namespace, update_rows: list[UpdateRow]) -> list[dict[str, Any]]:
     rate = {(r.torso, r.seeds): r for r in update_rows}
     ratios = []
     top = max(args.seeds)
@@ -537,25 +540,48 @@ def main(argv: list[str] | None = None) -> int:
         value = rate[NEW, top].updates_per_s / rate[OLD, top].updates_per_s
         ratios.append(ratio_line(f"new/old update rate, {top} seeds", value, ">= 4", value >= 4))
     if not args.no_torch:
-        torch_rate = rate["PyTorch, 1 thread", 1]
+        torch_row = rate[TORCH, 1]
         for seeds in args.seeds:
             new = rate[NEW, seeds]
-            value = new.updates_per_s / torch_rate.updates_per_s
             label = f"new ({seeds} seed(s)) / PyTorch update rate"
-            ratios.append(ratio_line(label, value, ">= 1", value >= 1))
-            value = new.updates_per_cpu_s / torch_rate.updates_per_cpu_s
-            ratios.append(ratio_line(label + ", per CPU-second", value, ">= 1", value >= 1))
+            for value, per in (
+                (new.updates_per_s / torch_row.updates_per_s, ""),
+                (new.updates_per_cpu_s / torch_row.updates_per_cpu_s, ", per CPU-second"),
+            ):
+                ratios.append(ratio_line(label + per, value, ">= 1", value >= 1))
+    return ratios
+
+
+def training_ratios(args: argparse.Namespace, train_rows: list[TrainRow]) -> list[dict[str, Any]]:
     by_env = {(r.env, r.seeds): r for r in train_rows}
+    ratios = []
     for seeds in args.train_seeds:
-        value = by_env["Reach-v0", seeds].steps_per_s / by_env["ReachImage-v0", seeds].steps_per_s
+        reach, image = by_env["Reach-v0", seeds], by_env["ReachImage-v0", seeds]
         target = "<= 80" if seeds == 8 else None
         label = f"Reach-v0 / ReachImage-v0 env-steps/s, {seeds} seeds"
-        ratios.append(ratio_line(label, value, target, value <= 80))
-        value = (
-            by_env["Reach-v0", seeds].steps_per_cpu_s
-            / by_env["ReachImage-v0", seeds].steps_per_cpu_s
-        )
-        ratios.append(ratio_line(label + ", per CPU-second", value, target, value <= 80))
+        for value, per in (
+            (reach.steps_per_s / image.steps_per_s, ""),
+            (reach.steps_per_cpu_s / image.steps_per_cpu_s, ", per CPU-second"),
+        ):
+            ratios.append(ratio_line(label + per, value, target, value <= 80))
+    return ratios
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = parse_args(argv)
+    info = _common.machine_info(extra_packages=("torch",))
+    _common.print_header("Image Q-network: update rate of the torsos, and training", info)
+    print_setup(args, jax.devices()[0])
+    delta, torch_delta, update_rows = update_section(args, jax.devices()[0])
+    train_rows = training_section(args)
+
+    print("\n## Update rate (seed-updates/s: updates × seeds per second)\n")
+    print_update_table(update_rows)
+    if train_rows:
+        print("\n## Training (jaxdqn.train, env-steps/s summed over seeds)\n")
+        print_train_table(train_rows)
+    print("\n## Ratios\n")
+    ratios = update_ratios(args, update_rows) + training_ratios(args, train_rows)
     print(f"\npeak RSS {_common.peak_rss_mib():.0f} MiB; {_common.load_now()}")
 
     _common.write_json(
