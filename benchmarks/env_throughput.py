@@ -25,12 +25,11 @@ An environment id whose module does not import yet is skipped with a message.
 from __future__ import annotations
 
 import argparse
-import json
 import random
 import statistics
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import asdict, dataclass
 from typing import Any
 
@@ -304,7 +303,7 @@ def print_table(results: list[Result], ratio_rows: list[tuple[str, int, float]])
             print(f"{label:<38} {batch:>6} {value:>10.2f}")
 
 
-def main(argv: list[str] | None = None) -> int:
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument(
         "--batches",
@@ -328,63 +327,105 @@ def main(argv: list[str] | None = None) -> int:
         "Acrobot-v1 brings the gymnax and Gymnasium baselines, Tank-v0 the odeint tank",
     )
     parser.add_argument("--repeats", type=int, default=5, help="timed calls per cell (default 5)")
-    parser.add_argument("--quick", action="store_true", help="small sizes, for a smoke run")
     parser.add_argument("--no-baselines", action="store_true", help="jaxdqn environments only")
-    parser.add_argument("--json", type=str, default=None, metavar="PATH", help="write results")
-    args = parser.parse_args(argv)
+    _common.add_output_arguments(parser, quick="small sizes, for a smoke run")
+    return parser
 
-    batches = args.batches or ((1, 64) if args.quick else DEFAULT_BATCHES)
-    steps = args.steps if args.steps is not None else (100 if args.quick else None)
-    repeats = 2 if args.quick else args.repeats
-    loop_steps = 500 if args.quick else 5000  # Python-loop baselines, per timed call
+
+@dataclass(frozen=True)
+class Sizes:
+    batches: tuple[int, ...]
+    steps: int | None  # scan length of a timed JAX call (None: by batch, ``scan_length``)
+    repeats: int
+    loop_steps: int  # steps of a Python-loop baseline's timed call
+
+
+def parse_args(argv: list[str] | None) -> tuple[argparse.Namespace, Sizes]:
+    parser = build_parser()
+    args = parser.parse_args(argv)
     unknown = [e for e in args.envs if e not in jaxdqn.ENV_IDS]
     if unknown:
         parser.error(f"unknown --envs {unknown}; valid ids: {', '.join(jaxdqn.ENV_IDS)}")
+    sizes = Sizes(
+        batches=args.batches or ((1, 64) if args.quick else DEFAULT_BATCHES),
+        steps=args.steps if args.steps is not None else (100 if args.quick else None),
+        repeats=2 if args.quick else args.repeats,
+        loop_steps=500 if args.quick else 5000,
+    )
+    return args, sizes
 
-    info = _common.machine_info(extra_packages=("gymnax", "gymnasium", "scipy"))
-    print("machine: " + ", ".join(f"{k}={v}" for k, v in info.items()))
-    print(f"batches={batches} steps={steps or 'auto'} repeats={repeats}", flush=True)
-    if args.quick:
-        print("--quick: a smoke run; its calls are too short for the numbers to compare")
 
+def jax_contenders(
+    env_id: str, env: Any, params: Any, baselines: bool
+) -> list[tuple[str, Any, Any]]:
+    """``(implementation, env, params)``: jaxdqn's environment, and gymnax's for Acrobot."""
+    contenders = [("jaxdqn", env, params)]
+    if env_id == "Acrobot-v1" and baselines:
+        from gymnax.environments.classic_control.acrobot import Acrobot as GymnaxAcrobot
+
+        gymnax_env = GymnaxAcrobot()
+        contenders.append(("gymnax", gymnax_env, gymnax_env.default_params))
+    return contenders
+
+
+def bench_baselines(env_id: str, sizes: Sizes) -> list[Result]:
+    """The Python-loop baselines of ``env_id``: Gymnasium's Acrobot, the odeint tank."""
+    results = []
+    if env_id == "Acrobot-v1":
+        results.append(bench_gymnasium_acrobot(sizes.loop_steps, sizes.repeats))
+        for batch in (8, 64):
+            if batch <= max(sizes.batches):
+                steps = max(sizes.loop_steps // batch, 20)
+                results.append(bench_gymnasium_vector_acrobot(batch, steps, sizes.repeats))
+    if env_id == "Tank-v0":
+        results.append(bench_odeint_tank(sizes.loop_steps, sizes.repeats))
+    return results
+
+
+def bench_envs(
+    env_ids: Sequence[str], sizes: Sizes, baselines: bool
+) -> tuple[list[Result], dict[str, str]]:
+    """Every environment at every batch size, its baselines after it; and the environments
+    skipped (a module still being written), with why."""
     results: list[Result] = []
     skipped: dict[str, str] = {}
-    for env_id in args.envs:
+    for env_id in env_ids:
         try:
             env, params = jaxdqn.make(env_id)
         except Exception as error:  # a module still being written: skip it, say why
             skipped[env_id] = f"{type(error).__name__}: {error}"
             print(f"skip {env_id}: {skipped[env_id]}", flush=True)
             continue
-        contenders = [("jaxdqn", env, params)]
-        if env_id == "Acrobot-v1" and not args.no_baselines:
-            from gymnax.environments.classic_control.acrobot import Acrobot as GymnaxAcrobot
-
-            gymnax_env = GymnaxAcrobot()
-            contenders.append(("gymnax", gymnax_env, gymnax_env.default_params))
-        for batch in batches:
-            for result in bench_jax(env_id, contenders, batch, scan_length(batch, steps), repeats):
+        contenders = jax_contenders(env_id, env, params, baselines)
+        for batch in sizes.batches:
+            steps = scan_length(batch, sizes.steps)
+            for result in bench_jax(env_id, contenders, batch, steps, sizes.repeats):
                 results.append(result)
                 print(
                     f"{env_id} {result.implementation} batch={batch}: "
                     f"{result.best_steps_per_s:,.0f} steps/s (compile {result.compile_s:.1f}s)",
                     flush=True,
                 )
-        if args.no_baselines:
-            continue
-        if env_id == "Acrobot-v1":
-            results.append(bench_gymnasium_acrobot(loop_steps, repeats))
-            for batch in (8, 64):
-                if batch <= max(batches):
-                    results.append(
-                        bench_gymnasium_vector_acrobot(batch, max(loop_steps // batch, 20), repeats)
-                    )
-        if env_id == "Tank-v0":
-            results.append(bench_odeint_tank(loop_steps, repeats))
+        if baselines:
+            results.extend(bench_baselines(env_id, sizes))
+    return results, skipped
 
+
+def main(argv: list[str] | None = None) -> int:
+    args, sizes = parse_args(argv)
+    info = _common.machine_info(extra_packages=("gymnax", "gymnasium", "scipy"))
+    print("machine: " + ", ".join(f"{k}={v}" for k, v in info.items()))
+    print(
+        f"batches={sizes.batches} steps={sizes.steps or 'auto'} repeats={sizes.repeats}",
+        flush=True,
+    )
+    if args.quick:
+        print("--quick: a smoke run; its calls are too short for the numbers to compare")
+    results, skipped = bench_envs(args.envs, sizes, baselines=not args.no_baselines)
     ratio_rows = ratios(results)
     print_table(results, ratio_rows)
     if args.json:
+        print()
         payload = {
             "machine": info,
             "command": " ".join(sys.argv),
@@ -392,9 +433,7 @@ def main(argv: list[str] | None = None) -> int:
             "results": [asdict(r) for r in results],
             "ratios": [{"label": lab, "batch": b, "ratio": v} for lab, b, v in ratio_rows],
         }
-        with open(args.json, "w") as f:
-            json.dump(payload, f, indent=2)
-        print(f"\nwrote {args.json}")
+        _common.write_json(args.json, payload)
     return 0
 
 
