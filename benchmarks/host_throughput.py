@@ -90,6 +90,18 @@ def sb3_rate(env: str, steps: int) -> float:
     return (steps // 2) / (time.perf_counter() - start)
 
 
+def report_pair(
+    env: str, num_seeds: int, rates: dict[str, float], ratio: float, ratio_format: str
+) -> dict[str, object]:
+    """One row of a two-rate table, printed: the env, the seeds, both rates and their ratio;
+    the row (without the ratio) for ``--json``."""
+    first, second = rates.values()
+    print(
+        f"{env:<28}{num_seeds:>6}{first:>12,.0f}{second:>12,.0f}{ratio:{ratio_format}}", flush=True
+    )
+    return {"env": env, "seeds": num_seeds, **rates}
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--steps", type=int, default=1500, help="environment steps per seed")
@@ -97,7 +109,7 @@ def main() -> None:
     parser.add_argument("--sequential-seeds", type=int, default=2)
     parser.add_argument("--no-vectorization", action="store_true")
     parser.add_argument("--sb3", action="store_true", help="also time SB3's DQN, one seed")
-    parser.add_argument("--json", default=None)
+    _common.add_output_arguments(parser, quick=None)
     args = parser.parse_args()
 
     info = _common.machine_info(extra_packages=("gymnasium", "box2d"))
@@ -112,14 +124,8 @@ def main() -> None:
         sequential = sum(rate(sequential_config, env, [s]) for s in range(count)) / count
         for num_seeds in args.seeds:
             batched = rate(config, env, list(range(num_seeds)))
-            rows.append(
-                {"env": env, "seeds": num_seeds, "batched": batched, "sequential": sequential}
-            )
-            print(
-                f"{env:<28}{num_seeds:>6}{batched:>12,.0f}{sequential:>12,.0f}"
-                f"{batched / sequential:>8.1f}",
-                flush=True,
-            )
+            rates = {"batched": batched, "sequential": sequential}
+            rows.append(report_pair(env, num_seeds, rates, batched / sequential, ">8.1f"))
     print(_common.load_now())
 
     vector_rows = []
@@ -129,13 +135,9 @@ def main() -> None:
             for num_seeds in [n for n in args.seeds if n > 1]:
                 sync = rate(config, env, list(range(num_seeds)), "sync")
                 asynchronous = rate(config, env, list(range(num_seeds)), "async")
+                rates = {"sync": sync, "async": asynchronous}
                 vector_rows.append(
-                    {"env": env, "seeds": num_seeds, "sync": sync, "async": asynchronous}
-                )
-                print(
-                    f"{env:<28}{num_seeds:>6}{sync:>12,.0f}{asynchronous:>12,.0f}"
-                    f"{asynchronous / sync:>11.2f}",
-                    flush=True,
+                    report_pair(env, num_seeds, rates, asynchronous / sync, ">11.2f")
                 )
         print(_common.load_now())
 
