@@ -1,6 +1,11 @@
 """jaxdqn: whole DQN training runs, jitted and vmapped over many seeds."""
 
-# First, before anything can start JAX's backend: one CPU device per core, the unrolled
+# Before the heavy imports: a Ctrl-C in them is counted, not lost (interrupts.py).
+from jaxdqn import interrupts
+
+interrupts.count()
+
+# Then, before anything can start JAX's backend: one CPU device per core, the unrolled
 # threefry and the compilation cache (process.py says what, and how to choose).
 from jaxdqn import process
 
@@ -24,6 +29,7 @@ from jaxdqn.trainer import Hyper, make_train
 __version__ = "0.1.0"
 
 register_gymnasium_envs()  # gymnasium.make("jaxdqn/<id>") for every id in ENV_IDS
+interrupts.imported()
 
 __all__ = [
     "ENV_IDS",

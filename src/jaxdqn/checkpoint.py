@@ -18,6 +18,7 @@ from typing import Any
 import jax
 import numpy as np
 
+from jaxdqn import interrupts
 from jaxdqn.config import DQNConfig
 from jaxdqn.rundir import atomic_write
 
@@ -43,6 +44,13 @@ def save(
     seeds: np.ndarray,
     env_identity: dict | None = None,
 ) -> None:
+    """Write the checkpoint of ``step`` and point ``latest.json`` at it; a Ctrl-C during the
+    save is raised once it is complete (orbax's threads would otherwise print tracebacks)."""
+    with interrupts.held():
+        _save(directory, state, step, history, config, env_id, seeds, env_identity)
+
+
+def _save(directory, state, step, history, config, env_id, seeds, env_identity) -> None:
     import orbax.checkpoint as ocp
 
     directory = Path(directory).absolute()

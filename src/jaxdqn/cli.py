@@ -17,6 +17,7 @@ import sys
 from pathlib import Path
 from typing import Any
 
+from jaxdqn import interrupts
 from jaxdqn.config import DQNConfig
 
 DEFAULT_SEEDS = 16  # jaxdqn.api.DEFAULT_SEEDS, named here so that --help starts no JAX work
@@ -567,8 +568,31 @@ def main(argv: list[str] | None = None) -> int:
             print(f"jaxdqn: {error}", file=sys.stderr)
             return 2
     commands = {"train": _train, "experiment": _experiment, "show": _show, "plot": _plot}
-    return commands[args.command](args)
+    if interrupts.received_while_importing():  # and swallowed there
+        print("jaxdqn: interrupted before it started", file=sys.stderr)
+        return 130
+    before = interrupts.received()
+    with interrupts.command():
+        status = commands[args.command](args)
+    if status == 0 and interrupts.received() > before:
+        # A library caught the KeyboardInterrupt and the command went on to the end.
+        print(
+            "jaxdqn: interrupted, yet the command finished: its output is complete", file=sys.stderr
+        )
+        return 130
+    return status
+
+
+def entry() -> None:
+    """The ``jaxdqn`` command. After a Ctrl-C it leaves at once (``os._exit``): tearing the
+    interpreter down while XLA may still be compiling on its threads can crash."""
+    status = main()
+    if status == 130:
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(130)
+    sys.exit(status)
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    entry()

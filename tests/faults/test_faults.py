@@ -84,3 +84,30 @@ def test_sigkill_at_random_points_then_resume_is_bit_identical(tmp_path):
     for x, y in zip(jax.tree.leaves(a.params), jax.tree.leaves(b.params), strict=True):
         np.testing.assert_array_equal(x, y)
     assert (out / "episodes.csv").read_bytes() == (reference / "episodes.csv").read_bytes()
+
+
+def _interrupt(out, when) -> tuple[int, str]:
+    """Start the run, send SIGINT once ``when(out)`` holds; its exit status and stderr."""
+    process = _cli(out)
+    deadline = time.monotonic() + 120
+    while not when(out) and process.poll() is None and time.monotonic() < deadline:
+        time.sleep(0.01)
+    process.send_signal(signal.SIGINT)
+    _, err = process.communicate(timeout=120)
+    return process.returncode, err.decode()
+
+
+def test_d23_a_ctrl_c_anywhere_ends_with_status_130_and_no_traceback(tmp_path):
+    """While compiling (the output directory exists, the first chunk does not) and while a
+    checkpoint is being written: exit status 130 (not a crash, not 0), one line, and the run
+    continues with --resume."""
+    compiling = lambda out: out.exists()  # noqa: E731
+    saving = lambda out: any((out / "checkpoint").glob("step_*"))  # noqa: E731
+    for name, when in (("compiling", compiling), ("saving", saving)):
+        out = tmp_path / name
+        status, err = _interrupt(out, when)
+        assert status == 130, (name, status, err)
+        assert "Traceback" not in err and "jaxdqn: interrupted" in err, (name, err)
+    finish = _cli(tmp_path / "saving", "--resume")
+    _, err = finish.communicate()
+    assert finish.returncode == 0, err.decode()

@@ -533,3 +533,41 @@ def test_d11_saved_env_options_that_are_not_named_values_are_refused(env):
 
     with pytest.raises(ValueError, match="not an object of named values"):
         record.rebuild(env, None)
+
+
+def test_d23_a_ctrl_c_a_library_swallowed_still_ends_with_status_130(monkeypatch, capsys):
+    import signal
+
+    from jaxdqn import cli
+
+    def swallowing(args):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)
+            signal.sigtimedwait([], 0.5) if hasattr(signal, "sigtimedwait") else None
+        except KeyboardInterrupt:
+            pass  # as a library might
+        return 0
+
+    monkeypatch.setattr(cli, "_show", swallowing)
+    assert main(["show", "anything"]) == 130
+    assert "interrupted, yet the command finished" in capsys.readouterr().err
+
+
+def test_d23_a_ctrl_c_during_a_checkpoint_is_raised_once_it_is_written(tmp_path, monkeypatch):
+    import signal
+
+    import numpy as np
+
+    from jaxdqn import checkpoint, config
+
+    real = checkpoint._save
+
+    def interrupted_save(*args):
+        os.kill(os.getpid(), signal.SIGINT)
+        real(*args)
+
+    monkeypatch.setattr(checkpoint, "_save", interrupted_save)
+    state = {"w": np.arange(3.0)}
+    with pytest.raises(KeyboardInterrupt):
+        checkpoint.save(tmp_path, state, 5, {}, config.DQNConfig(), "Tank-v0", np.arange(2))
+    assert json.loads((tmp_path / "latest.json").read_text())["step"] == 5

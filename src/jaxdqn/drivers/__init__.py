@@ -133,7 +133,6 @@ def check_params(result: TrainResult, target: DeviceTarget | HostTarget) -> None
     """Refuse, naming the parameter, a run whose parameters (a saved file's, say) do not have
     the shapes the network of ``target`` needs, before anything applies them."""
     import jax
-    import jax.numpy as jnp
 
     obs_shape, obs_dtype = target.observation(result.config)
     network = target.network(result.config)

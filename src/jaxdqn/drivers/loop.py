@@ -14,6 +14,7 @@ from typing import Any, Protocol
 import jax
 import numpy as np
 
+from jaxdqn import interrupts
 from jaxdqn.drivers.common import History, Progress, log_every, log_steps, make_result
 from jaxdqn.learner import Plan, StepLog
 from jaxdqn.options import RunOptions
@@ -140,6 +141,7 @@ def _chunks(
 
     bar.compiling()
     reached = t
+    ctrl_c = interrupts.baseline()
     try:
         pending = submit(t)
         while pending is not None:
@@ -165,6 +167,7 @@ def _chunks(
             reached = t1
             if interrupted:
                 raise KeyboardInterrupt
+            interrupts.check(since=ctrl_c)  # one a library swallowed: stop here
             if options.callback is not None:
                 options.callback(t1 * num_envs)
             pending = following if driver.overlaps else submit(t1)
