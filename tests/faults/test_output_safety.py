@@ -571,3 +571,17 @@ def test_d23_a_ctrl_c_during_a_checkpoint_is_raised_once_it_is_written(tmp_path,
     with pytest.raises(KeyboardInterrupt):
         checkpoint.save(tmp_path, state, 5, {}, config.DQNConfig(), "Tank-v0", np.arange(2))
     assert json.loads((tmp_path / "latest.json").read_text())["step"] == 5
+
+
+class _NoFeatures(gymnasium.Env):
+    observation_space = gymnasium.spaces.Box(0.0, 1.0, (0,))
+    action_space = gymnasium.spaces.Discrete(2)
+
+
+def test_d16_a_zero_width_box_is_refused_naming_the_space():
+    import jaxdqn
+
+    gymnasium.register("jaxdqn_test/NoFeatures-v0", _NoFeatures, max_episode_steps=5)
+    config = jaxdqn.DQNConfig(total_timesteps=50, learning_starts=10, net_arch=(4,))
+    with pytest.raises(ValueError, match=r"NoFeatures-v0: .*shape \[D\], D > 0"):
+        jaxdqn.train(config, "gymnasium:jaxdqn_test/NoFeatures-v0", 1)

@@ -33,6 +33,8 @@ def _uniform(bound: float) -> Callable:
 
 def layer_initializers(init: str, fan_in: int) -> dict[str, Callable]:
     """``kernel_init`` and ``bias_init`` of one layer whose inputs number ``fan_in``."""
+    if fan_in < 1:
+        raise ValueError(f"a layer with {fan_in} inputs: the observation has no features")
     if init == "torch":
         # variance_scaling(1/3, fan_in, uniform) draws from ±sqrt(3 · (1/3) / fan_in).
         return {

@@ -137,9 +137,9 @@ def inspect_env(env: Any) -> HostEnv:
             f"{name}: DQN needs a Discrete action space, got {action_space!r} "
             f"({type(action_space).__name__})"
         )
-    if not isinstance(obs_space, spaces.Box) or len(obs_space.shape) != 1:
+    if not isinstance(obs_space, spaces.Box) or len(obs_space.shape) != 1 or not obs_space.shape[0]:
         raise ValueError(
-            f"{name}: the host trainer needs a flat Box observation space (shape [D]), got "
+            f"{name}: the host trainer needs a flat Box observation space (shape [D], D > 0), got "
             f"{obs_space!r} ({type(obs_space).__name__})"
         )
     dtype = np.dtype(np.uint8) if obs_space.dtype == np.uint8 else np.dtype(np.float32)
