@@ -55,8 +55,9 @@ import _common
 from jaxdqn import DQNConfig
 from jaxdqn.agents.buffer import Batch
 from jaxdqn.agents.dqn import make_optimizer
+from jaxdqn.devices import on_each_device
 from jaxdqn.drivers.common import seed_state_bytes
-from jaxdqn.drivers.device import device_chunk, device_mesh, on_each_device
+from jaxdqn.drivers.device import device_chunk, device_mesh
 from jaxdqn.inputs import resolve_env
 from jaxdqn.learner import gradient_update, make_plan
 

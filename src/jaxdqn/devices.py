@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import os
 import warnings
+from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any
 
 import jax
 
@@ -83,3 +86,16 @@ def configure_cpu_devices(count: int | None = None, *, quiet: bool = False) -> b
 def device_status() -> dict[str, object]:
     """What ``configure_cpu_devices`` did, and the devices JAX now has."""
     return {**_status, "devices": [str(d) for d in jax.devices()]}
+
+
+def on_each_device(fn: Callable, args_per_device: Sequence[tuple]) -> list[Any]:
+    """``[fn(*args) for args in args_per_device]``, one thread per device's call, so that
+    every device's program is dispatched without waiting on another's (one: called here).
+
+    How jaxdqn spreads seeds over devices: each device runs the one-device program on its
+    own block (not one SPMD program, whose fusion can differ in the last bit), so a seed's
+    numbers do not depend on the device count (docs/design.md, *Device dispatch*)."""
+    if len(args_per_device) == 1:
+        return [fn(*args_per_device[0])]
+    with ThreadPoolExecutor(len(args_per_device)) as pool:
+        return list(pool.map(lambda args: fn(*args), args_per_device))

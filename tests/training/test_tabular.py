@@ -89,15 +89,17 @@ def test_converges_to_value_iteration_with_random_start_and_goal():
     assert not history[:, 0].all()  # an all-zero table always goes "up"
 
 
-def test_one_seed_alone_equals_that_seed_in_a_batch():
+def test_one_seed_alone_equals_that_seed_in_a_batch_on_any_device_count():
     env, params = jaxdqn.make("Maze-v0", layout=SMALL, random_goal=True)
     config = QLearningConfig(
         episodes=60, alpha=0.3, epsilon_schedule="linear", epsilon=1.0, history_every=20
     )
     batch = train_tabular(config, (env, params), seeds=[4, 7, 9])
     alone = train_tabular(config, (env, params), seeds=[7])
+    one_device = train_tabular(config, (env, params), seeds=[4, 7, 9], devices=jax.devices()[:1])
     for name in ("episode_returns", "episode_lengths", "q_table", "q_history"):
         np.testing.assert_array_equal(getattr(alone, name)[0], getattr(batch, name)[1], name)
+        np.testing.assert_array_equal(getattr(one_device, name), getattr(batch, name), name)
     assert not np.array_equal(batch.q_table[0], batch.q_table[1])
     # Episodes run to the time limit or to the goal, and pay what the maze pays.
     lengths = batch.episode_lengths

@@ -19,9 +19,8 @@ from typing import Any, ClassVar, Literal
 import jax
 import jax.numpy as jnp
 import numpy as np
-from jax.sharding import Mesh
-from jax.sharding import PartitionSpec as P
 
+from jaxdqn.devices import on_each_device
 from jaxdqn.envs.core import truncated_only
 from jaxdqn.envs.maze import Maze, MazeParams, MazeState
 
@@ -296,9 +295,9 @@ def maze_key(env: Maze) -> tuple:
     return (type(env), env.layout, env.cell_px)
 
 
-def _make_train(env: Maze, config: QLearningConfig, limit: int, num_devices: int):
+def _make_train(env: Maze, config: QLearningConfig, limit: int):
     """``(seeds int32 [S], params) -> (q [S,F,F,4], history [S,H,F,F,4], returns [S,E],
-    lengths [S,E], reached [S,E])``; ``S`` a multiple of ``num_devices``, split over them.
+    lengths [S,E], reached [S,E])``: one device's block of seeds.
 
     Shape of a run, PureJaxRL's for tabular:
 
@@ -347,23 +346,21 @@ def _make_train(env: Maze, config: QLearningConfig, limit: int, num_devices: int
 
 
 def _compiled_train(env: Maze, config: QLearningConfig, limit: int, devices: list) -> Any:
-    def build():
-        train_block = _make_train(env, config, limit, len(devices))
-        if len(devices) == 1:
-            return jax.jit(train_block)
-        # Each device runs the one-device program on its own block of seeds.
-        mesh = Mesh(np.asarray(devices), ("seeds",))
-        sharded = jax.shard_map(
-            train_block,
-            mesh=mesh,
-            in_specs=(P("seeds"), P()),
-            out_specs=P("seeds"),
-            check_vma=False,
-        )
-        return jax.jit(sharded)
+    """``(seeds [S], params) -> outputs [S, ...]`` on host: each device runs the one-device
+    program on its contiguous block of seeds (``on_each_device``, as the DQN driver)."""
+    key = ("train", maze_key(env), config, limit)
+    program = cached_program(key, lambda: jax.jit(_make_train(env, config, limit)))
 
-    key = ("train", maze_key(env), config, limit, tuple(d.id for d in devices))
-    return cached_program(key, build)
+    def train(seeds: np.ndarray, params: Any) -> tuple[np.ndarray, ...]:
+        blocks = np.split(seeds, len(devices))
+        calls = [
+            (jax.device_put(block, device), jax.device_put(params, device))
+            for block, device in zip(blocks, devices, strict=True)
+        ]
+        outputs = jax.device_get(on_each_device(program, calls))
+        return tuple(np.concatenate(parts) for parts in zip(*outputs, strict=True))
+
+    return train
 
 
 def train_tabular(
@@ -413,11 +410,10 @@ def train_tabular(
         [seed_values, np.repeat(seed_values[-1:], padded - len(seed_values))]
     ).astype(np.int32)
     train = _compiled_train(maze, config, time_limit(params), devices)
-    traced_params = jax.tree.map(jnp.asarray, params)
     start = time.perf_counter()
-    outputs = jax.device_get(train(jnp.asarray(padded_seeds), traced_params))
+    outputs = train(padded_seeds, jax.tree.map(np.asarray, params))
     wall_time = time.perf_counter() - start
-    q, history, returns, lengths, reached = (np.asarray(x)[: len(seed_values)] for x in outputs)
+    q, history, returns, lengths, reached = (x[: len(seed_values)] for x in outputs)
     return TabularResult(
         env_id=env_id,
         config=config,

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import collections
 from collections.abc import Callable, Sequence
-from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import jax
@@ -22,6 +21,7 @@ from jax.sharding import PartitionSpec as P
 
 from jaxdqn.agents.dqn import Hyper
 from jaxdqn.config import DQNConfig
+from jaxdqn.devices import on_each_device
 from jaxdqn.drivers.common import History, check_memory, hyper_rows, pad_index, say_padding
 from jaxdqn.learner import STREAM_EVAL, Plan, SeedState, StepLog, make_plan, seed_key
 from jaxdqn.options import RunOptions
@@ -44,15 +44,6 @@ def device_chunk(step: Callable, length: int) -> Callable:
         return group_state, logs
 
     return lambda block, t0: jax.lax.map(lambda g: run_group(g, t0), block)
-
-
-def on_each_device(fn: Callable, args_per_device: Sequence[tuple]) -> list[Any]:
-    """``[fn(*args) for args in args_per_device]``, one thread per device's call, so that
-    every device's program is dispatched without waiting on another's (one: called here)."""
-    if len(args_per_device) == 1:
-        return [fn(*args_per_device[0])]
-    with ThreadPoolExecutor(len(args_per_device)) as pool:
-        return list(pool.map(lambda args: fn(*args), args_per_device))
 
 
 # --------------------------------------------------------------------------------------------
