@@ -174,6 +174,11 @@ def build_parser() -> argparse.ArgumentParser:
         help="quick: a few minutes on a 2-core CPU, still shows the finding; full: the "
         "original's budget where it gives one, else this project's; tiny: seconds, for tests",
     )
+    experiment.add_argument(
+        "--game",
+        default=None,
+        help="minatar only: breakout (default), space_invaders, asterix or freeway",
+    )
     experiment.add_argument("--out", required=True, help="output directory")
     experiment.add_argument(
         "--overwrite", action="store_true", help="replace a finished experiment"
@@ -536,6 +541,7 @@ def _experiment(args: argparse.Namespace) -> int:
             resume=args.resume,
             progress=not args.quiet,
             tensorboard=args.tensorboard,
+            **({} if args.game is None else {"game": args.game}),
         )
     except KeyboardInterrupt:
         print(

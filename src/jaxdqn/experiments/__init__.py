@@ -23,6 +23,7 @@ EXPERIMENTS: dict[str, str] = {
     "acrobot": "jaxdqn.experiments.acrobot",
     "seed-consistency": "jaxdqn.experiments.seed_consistency",
     "acrobot-gym-vs-jax": "jaxdqn.experiments.acrobot_gym_vs_jax",
+    "minatar": "jaxdqn.experiments.minatar",
 }
 SCALES = ("tiny", "quick", "full")
 #: One line per experiment (the CLI's ``jaxdqn experiment --help``).
@@ -33,7 +34,10 @@ DESCRIPTIONS: dict[str, str] = {
     "acrobot": "Acrobot: Boltzmann vs ε-greedy exploration, first and last episodes",
     "seed-consistency": "Lunar Lander over many seeds: how many episodes until solved",
     "acrobot-gym-vs-jax": "Gymnasium's Acrobot against the pure-JAX port, same config and seeds",
+    "minatar": "MinAtar (gymnax) under the MinAtar paper's DQN protocol, one game (--game)",
 }
+#: Options only some experiments take, and which: ``run_experiment(..., game="asterix")``.
+OPTIONS: dict[str, tuple[str, ...]] = {"game": ("minatar",)}
 
 
 def available() -> list[str]:
@@ -60,6 +64,7 @@ def run_experiment(
     resume: bool = False,
     progress: bool = True,
     tensorboard: str | Path | None = None,
+    **options: str,
 ) -> Path:
     """Run experiment ``name`` into directory ``out``; returns the directory.
 
@@ -74,7 +79,11 @@ def run_experiment(
         raise ValueError(f"unknown experiment {name!r}; available: {', '.join(names)}")
     if scale not in SCALES:
         raise ValueError(f"scale must be one of {', '.join(SCALES)}, got {scale!r}")
+    for option, value in options.items():
+        if name not in OPTIONS.get(option, ()):
+            raise ValueError(f"{option}={value!r}: experiment {name!r} takes no {option}")
     module = importlib.import_module(EXPERIMENTS[name])
+    options = module.resolve_options(**options) if hasattr(module, "resolve_options") else {}
     seeds = module.DEFAULT_SEEDS if seeds is None else seeds
     if isinstance(seeds, bool) or not isinstance(seeds, int) or seeds < 1:
         raise ValueError(f"seeds must be a positive int, got {seeds!r}")
@@ -88,10 +97,10 @@ def run_experiment(
         outputs = Outputs(output.work, tensorboard=tensorboard)
         outputs.write_json(
             "experiment.json",
-            {"experiment": name, "seeds": seeds, "scale": scale},
+            {"experiment": name, "seeds": seeds, "scale": scale, **options},
             with_versions=True,
         )
-        module.run(outputs, seeds=seeds, scale=scale, progress=progress)
+        module.run(outputs, seeds=seeds, scale=scale, progress=progress, **options)
         left = output.commit()
     except KeyboardInterrupt:
         if output.staged:
