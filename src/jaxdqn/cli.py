@@ -36,6 +36,8 @@ def _field_parser(field: dataclasses.Field, default: object):
             raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
         if kind == "int":
             return int(text)
+        if kind == "int | None":
+            return None if text.lower() in ("none", "auto") else int(text)
         if kind == "float":
             return float(text)
         if kind.startswith("tuple"):

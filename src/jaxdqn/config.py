@@ -90,7 +90,8 @@ FIELD_HELP: dict[str, str] = {
     "eval_freq": "greedy evaluation every this many steps (0: only at the end)",
     "eval_episodes": "episodes per in-loop evaluation",
     "seed_group_size": "seeds vmapped together; a seed's numbers depend on it, not on the "
-    "seed or device count",
+    "seed or device count (none: chosen when training starts, 8 on the CPU, on a GPU or TPU "
+    "all of a device's seeds, halved until a group's batch fits in memory)",
     "prng_impl": "JAX PRNG implementation: threefry, rbg or unsafe_rbg",
 }
 
@@ -144,7 +145,7 @@ class DQNConfig:
     target_network: bool = True
     eval_freq: int = 0
     eval_episodes: int = 10
-    seed_group_size: int = 8
+    seed_group_size: int | None = None
     prng_impl: PrngName = "threefry"
 
     def __post_init__(self) -> None:
@@ -171,6 +172,9 @@ class DQNConfig:
                     fail(name, "must be finite")
             if kind in ("bool",) and not isinstance(value, bool):
                 fail(name, "must be True or False")
+            if kind == "int | None" and value is not None:
+                if isinstance(value, bool) or not isinstance(value, int):
+                    fail(name, "must be an int or None")
         positive = (
             "total_timesteps",
             "num_envs",
@@ -184,11 +188,12 @@ class DQNConfig:
             "seed_group_size",
         )
         for name in positive:
-            if getattr(self, name) < 1:
+            if getattr(self, name) is not None and getattr(self, name) < 1:
                 fail(name, "must be >= 1")
         # The trainer counts steps, updates and buffer rows in int32.
         for name, field in self.__dataclass_fields__.items():
-            if field.type == "int" and getattr(self, name) > INT32_MAX:
+            value = getattr(self, name)
+            if field.type in ("int", "int | None") and value is not None and value > INT32_MAX:
                 fail(name, f"must be <= {INT32_MAX:,} (2**31 - 1: steps are counted in int32)")
         for name in ("learning_starts", "eval_freq"):
             if getattr(self, name) < 0:

@@ -8,6 +8,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import numpy as np
+
 SCRIPT = r"""
 import json, sys
 import jax, numpy as np
@@ -48,3 +50,33 @@ def test_sharded_seeds_are_bit_identical_across_device_counts():
     for key in ("loss", "kernel"):
         assert runs["8_on_4"][key] == runs["8_on_1"][key]
         assert runs["6_on_4"][key] == runs["8_on_1"][key][:6]
+
+
+def test_the_seed_group_size_is_chosen_per_backend():
+    from jaxdqn.drivers.common import CPU_GROUP_SIZE, choose_group_size
+
+    mib = 2**20
+    # The CPU: always the fixed group, whatever the seeds and memory.
+    assert choose_group_size("cpu", 1024, 2, 10 * mib, mib, 2**40) == CPU_GROUP_SIZE == 8
+    # A GPU with room: all of a device's seeds in one group.
+    assert choose_group_size("gpu", 1024, 1, 10 * mib, mib, 80 * 2**30) == 1024
+    assert choose_group_size("gpu", 1000, 4, 10 * mib, mib, 80 * 2**30) == 250
+    assert choose_group_size("tpu", 16, 1, mib, mib, None) == 16
+    # Less room: halved until the state and one group's batches fit (with a quarter free).
+    state = 1024 * 10 * mib
+    group = choose_group_size(
+        "gpu", 1024, 1, 10 * mib, 40 * mib, int((state + 40 * mib * 200) * 1.25)
+    )
+    assert group == 128
+    assert choose_group_size("gpu", 1024, 1, 10 * mib, 40 * mib, 1) == 1
+
+
+def test_a_config_without_a_group_size_trains_with_the_backends_and_records_it():
+    import jaxdqn
+
+    config = jaxdqn.DQNConfig(total_timesteps=200, learning_starts=100, net_arch=(8,))
+    assert config.seed_group_size is None
+    result = jaxdqn.train(config, "Tank-v0", seeds=3, progress=False)
+    assert result.config.seed_group_size == 8  # jax.devices() are CPUs here
+    fixed = jaxdqn.train(config.replace(seed_group_size=8), "Tank-v0", seeds=3, progress=False)
+    np.testing.assert_array_equal(result.episode_returns, fixed.episode_returns)

@@ -35,8 +35,13 @@ class DeviceTarget:
         hyper: dict[str, np.ndarray] | None,
         options: RunOptions,
     ) -> TrainResult:
-        from jaxdqn.drivers import device, loop
+        from jaxdqn.drivers import common, device, loop
+        from jaxdqn.learner import make_plan
 
+        plan = make_plan(config, self.environment, self.env_params)
+        config = common.with_group_size(
+            config, len(seeds), plan, self.env_params, _devices(options)
+        )
         record, params_state = env_record.describe(self.env_id, self.environment, self.env_params)
         driver = device.DeviceDriver(
             config,
@@ -101,8 +106,11 @@ class HostTarget:
         hyper: dict[str, np.ndarray] | None,
         options: RunOptions,
     ) -> TrainResult:
-        from jaxdqn.drivers import host, loop
+        from jaxdqn.drivers import common, host, loop
+        from jaxdqn.learner import make_plan
 
+        plan = make_plan(config, self.host_env, self.host_env.params)
+        config = common.with_group_size(config, len(seeds), plan, None, _devices(options))
         driver = host.HostDriver(config, self.host_env, seeds, hyper, options)
         result = loop.run(driver, self.host_env.env_id, seeds, options)
         record = env_record.describe_gymnasium(self.host_env.name, self.host_env.kwargs)
@@ -127,6 +135,12 @@ class HostTarget:
 
     def observation(self, config: DQNConfig) -> tuple[tuple[int, ...], Any]:
         return self.host_env.obs_shape, self.host_env.obs_dtype
+
+
+def _devices(options: RunOptions) -> list:
+    import jax
+
+    return list(jax.devices() if options.devices is None else options.devices)
 
 
 def check_params(result: TrainResult, target: DeviceTarget | HostTarget) -> None:

@@ -310,6 +310,55 @@ def _resident_bytes() -> int:
         return 0
 
 
+#: The CPU's seed group: 8 seeds vmapped together measured fastest per core
+#: (``benchmarks/train_throughput.py``, its group-size section), and a fixed group keeps each
+#: seed's numbers independent of how many seeds and devices a run has.
+CPU_GROUP_SIZE = 8
+
+
+def choose_group_size(
+    platform: str,
+    num_seeds: int,
+    num_devices: int,
+    per_seed_bytes: int,
+    batch_bytes_per_seed: int,
+    available: int | None,
+) -> int:
+    """``seed_group_size`` for a config that leaves it ``None``: ``CPU_GROUP_SIZE`` on the CPU;
+    on a GPU or TPU, all of a device's seeds in one group (one vmapped batch fills the device
+    far better than groups run one after another), halved until the state of the device's
+    seeds and one group's batches fit in ``available`` bytes (a quarter kept free)."""
+    if platform == "cpu":
+        return CPU_GROUP_SIZE
+    per_device = -(-num_seeds // num_devices)
+    group = per_device
+    if available is None:
+        return group
+    state = per_seed_bytes * per_device
+    while group > 1 and (state + batch_bytes_per_seed * group) * 1.25 > available:
+        group = -(-group // 2)
+    return group
+
+
+def with_group_size(
+    config: DQNConfig, num_seeds: int, plan: Plan, env_params: Any, devices: list
+) -> DQNConfig:
+    """``config`` with ``seed_group_size`` chosen (``choose_group_size``) if it is ``None``."""
+    if config.seed_group_size is not None:
+        return config
+    device = devices[0]
+    available, _ = available_memory(device)
+    group = choose_group_size(
+        device.platform,
+        num_seeds,
+        len(devices),
+        seed_state_bytes(plan, env_params)[0],
+        batch_bytes(plan),
+        available,
+    )
+    return config.replace(seed_group_size=group)
+
+
 def padded_count(count: int, multiple: int) -> int:
     """How many rows ``pad_index(count, multiple)`` holds, without making it."""
     return -(-count // multiple) * multiple
