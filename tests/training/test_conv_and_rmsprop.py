@@ -107,3 +107,53 @@ def test_centered_rmsprop_is_pytorchs_step():
         mean = 0.95 * mean + 0.05 * g
         theta = theta - 2.5e-4 * g / (np.sqrt(square - mean**2) + 0.01)
         np.testing.assert_allclose(params["w"], theta, rtol=1e-6, atol=1e-8)
+
+
+def test_one_update_of_the_minatar_preset_equals_an_independent_reference():
+    """presets.MINATAR's whole update on one batch (the network, the Huber TD loss against
+    the target network, centered RMSProp's first step) against lax.conv, a hand-written loss
+    and PyTorch's RMSProp update written out."""
+    import types
+
+    from jaxdqn import presets
+    from jaxdqn.agents.buffer import Batch
+    from jaxdqn.agents.networks import q_network
+    from jaxdqn.learner import gradient_update
+
+    config = presets.MINATAR
+    network = q_network(config, 6, image=True)
+    keys = jax.random.split(jax.random.key(3), 7)
+    obs = jax.random.bernoulli(keys[0], 0.2, (32, 10, 10, 4))
+    next_obs = jax.random.bernoulli(keys[1], 0.2, (32, 10, 10, 4))
+    params = network.init(keys[2], obs[:1])
+    target = jax.tree.map(lambda x: x + 0.05 * jax.random.normal(keys[3], x.shape), params)
+    batch = Batch(
+        obs=obs,
+        action=jax.random.randint(keys[4], (32,), 0, 6),
+        returns=jax.random.uniform(keys[5], (32,), minval=-1.0, maxval=2.0),
+        discount=jnp.where(jax.random.bernoulli(keys[6], 0.9, (32,)), 0.99, 0.0),
+        next_obs=next_obs,
+    )
+    plan = types.SimpleNamespace(config=config, network=network)
+    optimizer = make_optimizer(config)
+    new_params, _, loss, _ = gradient_update(plan, params, target, optimizer.init(params), batch)
+
+    def reference_loss(p):
+        q = _reference(p["params"], batch.obs, (3,), (1,), "valid", 1)
+        q_taken = q[jnp.arange(32), batch.action]
+        next_q = _reference(target["params"], batch.next_obs, (3,), (1,), "valid", 1)
+        error = q_taken - (batch.returns + batch.discount * next_q.max(axis=-1))
+        quadratic = jnp.minimum(jnp.abs(error), 1.0)  # smooth L1, PyTorch's smooth_l1_loss
+        return jnp.mean(0.5 * quadratic**2 + (jnp.abs(error) - quadratic))
+
+    expected_loss, grads = jax.value_and_grad(reference_loss)(params)
+    np.testing.assert_allclose(loss, expected_loss, rtol=1e-5)
+
+    def rmsprop_first_step(theta, g):  # v = (1-α)g², ḡ = (1-α)g from zero state
+        v, mean = 0.05 * g**2, 0.05 * g
+        return theta - 2.5e-4 * g / (jnp.sqrt(v - mean**2) + 0.01)
+
+    expected = jax.tree.map(rmsprop_first_step, params, grads)
+    jax.tree.map(
+        lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-7), new_params, expected
+    )

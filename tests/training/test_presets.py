@@ -101,3 +101,18 @@ def test_rmsprop_is_pytorchs(momentum):
         buf = momentum * buf + g / (np.sqrt(square - mean**2) + 0.01)
         theta = theta - 2.5e-4 * buf
         np.testing.assert_allclose(params["w"], theta, rtol=1e-6, atol=1e-8)
+
+
+def test_the_minatar_schedule_step_by_step():
+    """ε is 1 through the 5,000 random frames, falls linearly to 0.1 over the next 100,000
+    (the script's ``epsilon = max(END, 1 - (t - replay_start) / FIRST_N * (1 - END))``)."""
+    import jax
+
+    from jaxdqn.agents.dqn import Hyper, epsilon
+
+    config = presets.MINATAR
+    hyper = Hyper.from_config(config)
+    t = np.arange(0, 130_001)
+    eps = jax.jit(jax.vmap(lambda s: epsilon(config, hyper, s, jnp.int32(0))))(jnp.asarray(t))
+    expected = np.maximum(0.1, 1.0 - np.maximum(t - 5_000, 0) / 100_000 * 0.9)
+    np.testing.assert_allclose(np.asarray(eps), expected, rtol=2e-6, atol=2e-6)
