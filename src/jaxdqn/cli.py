@@ -173,8 +173,10 @@ def build_parser() -> argparse.ArgumentParser:
         "--scale",
         default="quick",
         choices=("tiny", "quick", "full"),
-        help="quick: a few minutes on a 2-core CPU, still shows the finding; full: the "
-        "original's budget where it gives one, else this project's; tiny: seconds, for tests",
+        help="quick: a few minutes on a 2-core CPU; it shows the finding for some experiments "
+        "only (docs/experiments.md says what it shows for each); full: the original's budget "
+        "where it gives one (MinAtar: a tenth of it), else this project's; tiny: seconds, for "
+        "tests",
     )
     experiment.add_argument(
         "--game",

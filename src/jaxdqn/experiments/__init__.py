@@ -2,9 +2,10 @@
 
 Each experiment is a module with ``run(out: Outputs, seeds: int, scale: str, progress: bool)``
 and ``DEFAULT_SEEDS``; ``run_experiment`` prepares the directory and calls it. ``scale`` is
-"quick" (a few minutes on a 2-core CPU, still showing the finding), "full" (the original's
-budget where it gives one, else this project's; each summary says which) or "tiny"
-(seconds; for the test suite).
+"quick" (a few minutes on a 2-core CPU; it shows the finding for some experiments only, and
+``docs/experiments.md`` says what it shows for each), "full" (the original's budget where it
+gives one, else this project's; each summary says which) or "tiny" (seconds; for the test
+suite).
 """
 
 from __future__ import annotations
