@@ -53,12 +53,11 @@ _BASE = DQNConfig(
     net_arch=(64, 64),
     cnn_channels=(16, 32),
 )
-#: Per scale: the config and the image side of ``ReachImage-v0``. The lecture gives neither a
-#: budget nor an image size: both are this project's, chosen by pilot runs (16 seeds, ER and
-#: TN on) so that image states learn clearly above a random policy. ``full``: 60,000 steps,
-#: 16×16 images and a (16, 32)-channel CNN (32×32 images at 20,000 steps trained 3× slower
-#: per step and scored lower); ``quick``: 10,000 steps and an (8, 16) CNN. The image network
-#: still has to learn from pixels the geometry that the vector state gives.
+#: Per scale: the config and the image side of ``ReachImage-v0`` (whose own default is 32).
+#: The lecture gives neither a budget nor an image size: both are this project's choices.
+#: ``full``: 60,000 steps, 16×16 images and a (16, 32)-channel CNN; ``quick``: 10,000 steps,
+#: 16×16 images and an (8, 16) CNN. The image network still has to learn from pixels the
+#: geometry that the vector state gives.
 SCALES: dict[str, tuple[DQNConfig, int]] = {
     "full": (_BASE, 16),
     "quick": (_BASE.replace(total_timesteps=10_000, cnn_channels=(8, 16)), 16),
