@@ -42,11 +42,10 @@ FINAL_EPISODES = 10
 #: the default ``EpsGreedyQPolicy(eps=0.1)``: a constant ε. Keras-RL has no default for these,
 #: so they are this project's choices, taken from Keras-RL's own examples: Adam with learning
 #: rate 1e-3 and ``SequentialMemory(limit=50000)``. The paper gives no budget: 200,000 steps is
-#: this project's, chosen by a pilot run (Keras-RL's examples train 50,000 steps, which with a
-#: hard target copy every 10,000 steps is five copies; both arms were still near the worst
-#: score there). The paper's "two dense ReLU layers" give no widths: (24, 24) is this
-#: project's choice. Keras-RL treats the 500-step time limit as termination; jaxdqn bootstraps
-#: it, as it should.
+#: this project's choice (Keras-RL's examples train 50,000 steps, which with a hard target
+#: copy every 10,000 steps is five copies). The paper's "two dense ReLU layers" give no
+#: widths: (24, 24) is this project's choice. Keras-RL treats the 500-step time limit as
+#: termination; jaxdqn bootstraps it, as it should.
 KERAS_RL = DQNConfig(
     total_timesteps=200_000,
     learning_rate=1e-3,
