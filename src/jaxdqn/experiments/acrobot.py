@@ -4,7 +4,7 @@ score per episode becoming less negative. Here both explorations run over the sa
 the pure-JAX ``Acrobot-v1`` with Keras-RL's ``DQNAgent`` defaults (``KERAS_RL``; each value
 says whose it is), scored by the mean return of the first and the last 10 training episodes
 (the paper's measure) and by the greedy return over 10 evaluation episodes. ``ZOO_LIKE`` is
-the alternative config this project used before it reproduced Keras-RL's."""
+a second config, this project's, adapted from the RL Zoo's Acrobot DQN."""
 
 from __future__ import annotations
 
