@@ -32,20 +32,25 @@ ENV_ID = "Acrobot-v1"
 EVAL_EPISODES = 10
 FINAL_EPISODES = 10
 
-#: Keras-RL 2's ``DQNAgent`` as the paper would have run it. Keras-RL's defaults:
-#: ``nb_steps_warmup=1000`` (learning_starts), ``train_interval=1`` (train_freq),
-#: ``target_model_update=10000`` (a hard copy every 10,000 steps), ``gamma=0.99``,
-#: ``batch_size=32``, ``enable_double_dqn=False`` (keras-rl2's; keras-rl 1 defaulted to True),
-#: ``delta_clip=inf`` (the loss is 0.5·error², the squared error jaxdqn's "mse" takes without
-#: the 0.5, which under Adam changes only the effective ε), no gradient clipping, Keras's
-#: Glorot-uniform weights and zero biases, ``BoltzmannQPolicy(tau=1)`` and, as the other arm,
-#: the default ``EpsGreedyQPolicy(eps=0.1)``: a constant ε. Keras-RL has no default for these,
-#: so they are this project's choices, taken from Keras-RL's own examples: Adam with learning
-#: rate 1e-3 and ``SequentialMemory(limit=50000)``. The paper gives no budget: 200,000 steps is
-#: this project's choice (Keras-RL's examples train 50,000 steps, which with a hard target
-#: copy every 10,000 steps is five copies). The paper's "two dense ReLU layers" give no
-#: widths: (24, 24) is this project's choice. Keras-RL treats the 500-step time limit as
-#: termination; jaxdqn bootstraps it, as it should.
+#: Keras-RL 2's ``DQNAgent`` defaults, and Keras-RL's example where it has none. The paper
+#: names ``DQNAgent``, ``BoltzmannQPolicy`` and ``SequentialMemory`` but none of their
+#: arguments. Each value's source:
+#: - ``DQNAgent``'s defaults: ``nb_steps_warmup=1000`` (learning_starts), ``train_interval=1``
+#:   (train_freq), ``target_model_update=10000`` (a hard copy every 10,000 steps),
+#:   ``gamma=0.99``, ``batch_size=32``, ``enable_double_dqn=False`` (keras-rl2's; keras-rl 1
+#:   defaulted to True), ``delta_clip=inf`` (the loss is 0.5·error², the squared error
+#:   jaxdqn's "mse" takes without the 0.5, which under Adam changes only the effective ε), no
+#:   gradient clipping, Keras's Glorot-uniform weights and zero biases, and the policies
+#:   ``BoltzmannQPolicy(tau=1)`` and, as the other arm, the default
+#:   ``EpsGreedyQPolicy(eps=0.1)``: a constant ε.
+#: - Keras-RL's ``examples/dqn_cartpole.py``, where ``DQNAgent`` has no default: Adam with
+#:   learning rate 1e-3 and ``SequentialMemory(limit=50000)``. The example also sets
+#:   ``nb_steps_warmup=10`` and ``target_model_update=1e-2`` (a soft update) and trains
+#:   50,000 steps; this config keeps the defaults there.
+#: - This project's: the budget, 200,000 steps (the paper gives none; the example's 50,000
+#:   hold five hard target copies at the default period), the (24, 24) network (the paper's
+#:   "two dense ReLU layers" give no widths), and bootstrapping through the 500-step time
+#:   limit, which Keras-RL treats as termination.
 KERAS_RL = DQNConfig(
     total_timesteps=200_000,
     learning_rate=1e-3,
@@ -160,7 +165,8 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
 
 
 def run_config(out: Outputs, name: str, seeds: int, scale: str, progress: bool) -> None:
-    """``run`` with one of ``CONFIGS`` (``"keras-rl"``, the paper's, or ``"zoo-like"``)."""
+    """``run`` with one of ``CONFIGS`` (``"keras-rl"``, Keras-RL's ``DQNAgent`` defaults, or
+    ``"zoo-like"``)."""
     base = budgets(CONFIGS[name])[scale]
     names = labels(base)
     results = _train_methods(out, base, seeds, progress)
