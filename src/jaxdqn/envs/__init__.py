@@ -20,6 +20,8 @@ _REGISTRY: dict[str, tuple[str, str, dict[str, Any]]] = {
     "Reach-v0": ("jaxdqn.envs.reach", "Reach", {"image_observation": False}),
     "ReachImage-v0": ("jaxdqn.envs.reach", "Reach", {"image_observation": True}),
     "Acrobot-v1": ("jaxdqn.envs.acrobot", "Acrobot", {}),
+    "CartPole-v1": ("jaxdqn.envs.cartpole", "CartPole", {}),
+    "MountainCar-v0": ("jaxdqn.envs.mountain_car", "MountainCar", {}),
     "BraxReacher-v0": ("jaxdqn.envs.brax_reach", "BraxReacher", {}),
     "BraxReach-v0": ("jaxdqn.envs.brax_reach", "BraxReach", {}),
 }
