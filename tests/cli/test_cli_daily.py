@@ -59,7 +59,7 @@ def test_train_with_env_kwargs_and_a_config_file(tmp_path, capsys):
 @pytest.mark.parametrize(
     ("argv", "message"),
     [
-        (["--env", "CartPole-v1"], "gymnasium:CartPole-v1"),
+        (["--env", "LunarLander-v3"], "gymnasium:LunarLander-v3"),
         (["--env", "Tank-v1"], "Did you mean Tank-v0"),
         (["--env-kwargs", "[1]"], "--env-kwargs"),
         (["--env-arg", "novalue"], "--env-arg"),

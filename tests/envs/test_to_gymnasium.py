@@ -37,12 +37,20 @@ def _env_param(env_id: str):
 ENV_PARAMS = [_env_param(env_id) for env_id in CORE_ENV_IDS]
 
 
+#: Warnings check_env gives for what is intended: gymnasium.make's wrappers are not the raw
+#: env, and CartPole-v1's velocities are unbounded (±inf, as Gymnasium's own CartPole-v1).
+EXPECTED_WARNINGS = (
+    "is different from the unwrapped version",
+    "observation space minimum value is -infinity",
+    "observation space maximum value is infinity",
+)
+
+
 def _gymnasium_warnings(caught) -> list[str]:
-    # check_env warns that gymnasium.make's wrappers are not the raw env: expected here.
     return [
         str(w.message)
         for w in caught
-        if "is different from the unwrapped version" not in str(w.message)
+        if not any(expected in str(w.message) for expected in EXPECTED_WARNINGS)
     ]
 
 
