@@ -25,6 +25,7 @@ EXPERIMENTS: dict[str, str] = {
     "seed-consistency": "jaxdqn.experiments.seed_consistency",
     "acrobot-gym-vs-jax": "jaxdqn.experiments.acrobot_gym_vs_jax",
     "minatar": "jaxdqn.experiments.minatar",
+    "classic-control": "jaxdqn.experiments.classic_control",
 }
 SCALES = ("tiny", "quick", "full")
 #: One line per experiment (the CLI's ``jaxdqn experiment --help``).
@@ -36,6 +37,7 @@ DESCRIPTIONS: dict[str, str] = {
     "seed-consistency": "Lunar Lander over many seeds: how many episodes until solved",
     "acrobot-gym-vs-jax": "Gymnasium's Acrobot against the pure-JAX port, same config and seeds",
     "minatar": "MinAtar (gymnax) under the MinAtar paper's DQN protocol, one game (--game)",
+    "classic-control": "CartPole, Acrobot, MountainCar with CleanRL's dqn_jax.py settings",
 }
 #: Options only some experiments take, and which: ``run_experiment(..., game="asterix")``.
 OPTIONS: dict[str, tuple[str, ...]] = {"game": ("minatar",)}
