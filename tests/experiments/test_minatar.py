@@ -3,6 +3,7 @@ tiny game end to end (gymnax's Breakout)."""
 
 from __future__ import annotations
 
+import json
 import types
 
 import numpy as np
@@ -71,6 +72,9 @@ def test_a_tiny_game_end_to_end_and_the_overview(tmp_path):
     text = (out / "summary.md").read_text()
     assert "no interval under 5" in text and "## Protocol differences" in text
     assert not (out / "checkpoint").exists()
+    record = json.loads((out / "experiment.json").read_text())  # the resolved settings
+    assert record["game"] == "breakout" and record["runs"]["breakout"]["seeds"] == [0, 1]
+    assert record["runs"]["breakout"]["config"]["total_timesteps"] == 1_500
     overview = minatar.overview(tmp_path / "minatar")
     assert "| Breakout-MinAtar | 2 × 1,500 |" in overview
     assert "| Asterix-MinAtar | not run |" in overview

@@ -98,11 +98,7 @@ def run_experiment(
     )
     try:
         outputs = Outputs(output.work, tensorboard=tensorboard)
-        outputs.write_json(
-            "experiment.json",
-            {"experiment": name, "seeds": seeds, "scale": scale, **options},
-            with_versions=True,
-        )
+        outputs.describe({"experiment": name, "seeds": seeds, "scale": scale, **options})
         module.run(outputs, seeds=seeds, scale=scale, progress=progress, **options)
         left = output.commit()
     except KeyboardInterrupt:

@@ -22,6 +22,23 @@ class Outputs:
         self.dir = Path(directory)
         self.dir.mkdir(parents=True, exist_ok=True)
         self.tensorboard = None if tensorboard is None else Path(tensorboard)
+        self.record: dict[str, Any] | None = None  # experiment.json, once ``describe`` wrote it
+
+    def describe(self, record: dict[str, Any]) -> None:
+        """Write ``experiment.json`` (``record`` and the library versions); every sub-run
+        ``train_run`` then trains or loads adds its resolved settings under ``"runs"``."""
+        self.record = {**record, "runs": {}}
+        self.write_json("experiment.json", self.record, with_versions=True)
+
+    def _add_run(self, name: str, result: TrainResult) -> None:
+        if self.record is None:
+            return
+        self.record["runs"][name] = {
+            "env_id": result.env_id,
+            "seeds": [int(s) for s in result.seeds],
+            "config": result.config.to_dict(),
+        }
+        self.write_json("experiment.json", self.record, with_versions=True)
 
     def path(self, name: str) -> Path:
         """``dir/name``, its folder made and the path recorded as jaxdqn's (for a writer
@@ -93,12 +110,15 @@ class Outputs:
         """
         directory = self.dir / "runs" / name
         if (directory / "manifest.json").exists():
-            return TrainResult.load(directory)
+            result = TrainResult.load(directory)
+            self._add_run(name, result)
+            return result
         result = train()
         record(self.dir, [f"runs/{name}/"])
         result.save(directory)
         if self.tensorboard is not None:
             write_tensorboard(result, self.tensorboard / name)
+        self._add_run(name, result)
         return result
 
 
