@@ -60,7 +60,7 @@ FIELD_HELP: dict[str, str] = {
     "exploration_after_warmup": "linear ε: start the decay at learning_starts (MinAtar's "
     "schedule) instead of at step 0 (SB3's)",
     "random_warmup": "act uniformly at random until learning_starts steps are done, as SB3 "
-    "does (false: the ε schedule acts from the first step)",
+    "does (false: the ε schedule acts from the first step, as CleanRL and Keras-RL do)",
     "exploration_initial_eps": "ε at the start",
     "exploration_final_eps": "ε at the end of the decay (the floor for episode_decay)",
     "epsilon_decay": "episode_decay: ε multiplied by this after every episode",
@@ -87,6 +87,9 @@ FIELD_HELP: dict[str, str] = {
     "replay": "experience replay (false, the lecture's 'ER off': the buffer holds only the "
     "latest batch_size transitions and every update trains on exactly those)",
     "target_network": "a target network (false, 'TN off': targets from the online network)",
+    "time_limit_as_terminal": "end an episode cut by the time limit as a termination (no "
+    "bootstrap), as code without Gymnasium's truncated flag does; false: bootstrap from the "
+    "final observation",
     "eval_freq": "greedy evaluation every this many steps (0: only at the end)",
     "eval_episodes": "episodes per in-loop evaluation",
     "seed_group_size": "seeds vmapped together; a seed's numbers depend on it, not on the "
@@ -119,7 +122,7 @@ class DQNConfig:
     exploration: ExplorationName = "linear"
     exploration_fraction: float = 0.1
     exploration_after_warmup: bool = False
-    random_warmup: bool = False
+    random_warmup: bool = True
     exploration_initial_eps: float = 1.0
     exploration_final_eps: float = 0.05
     epsilon_decay: float = 0.995
@@ -143,6 +146,7 @@ class DQNConfig:
     net_init: InitName = "torch"
     replay: bool = True
     target_network: bool = True
+    time_limit_as_terminal: bool = False
     eval_freq: int = 0
     eval_episodes: int = 10
     seed_group_size: int | None = None
@@ -270,8 +274,9 @@ class DQNConfig:
         unknown = sorted(set(data) - set(cls.__dataclass_fields__))
         if unknown:
             raise ValueError(f"DQNConfig has no field(s) {', '.join(map(repr, unknown))}")
-        # Runs saved before ``net_init`` existed were trained with flax's default.
-        return cls(**{"net_init": "lecun", **data})
+        # A saved run without a field was trained before it existed: with flax's default
+        # initialisation, and without the random warm-up.
+        return cls(**{"net_init": "lecun", "random_warmup": False, **data})
 
 
 # The fields that take one of a fixed set of names, read from their ``Literal`` types: the

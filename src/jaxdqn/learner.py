@@ -243,6 +243,8 @@ def store(plan: Plan, state: SeedState, t: jax.Array, action, step: Transition) 
     chex.assert_shape([step.next_obs, step.final_obs], (copies, *plan.obs_shape))
     terminated = jnp.asarray(step.terminated, bool)
     truncated = truncated_only(terminated, jnp.asarray(step.truncated, bool))
+    if plan.config.time_limit_as_terminal:  # static: no select in the traced step
+        terminated, truncated = terminated | truncated, jnp.zeros_like(truncated)
     buffer = replay.add(
         state.buffer, t, action, step.reward, terminated, truncated, step.next_obs, step.final_obs
     )

@@ -32,6 +32,7 @@ CLEANRL = DQNConfig(
     max_grad_norm=math.inf,
     net_arch=(120, 84),
     net_init="lecun",
+    random_warmup=False,  # ε-greedy (linear_schedule) from the first step
 )
 
 #: The MinAtar paper's DQN, ``examples/dqn.py`` of kenjyoung/MinAtar (4241f24): one

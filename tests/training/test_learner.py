@@ -145,3 +145,29 @@ def test_exploration_after_warmup_starts_the_decay_at_learning_starts(plan):
     at = [0, config.learning_starts, (config.learning_starts + decay_end) / 2, decay_end]
     eps = [float(epsilon(config, hyper, jnp.int32(t), jnp.int32(0))) for t in at]
     np.testing.assert_allclose(eps, [1.0, 1.0, 0.525, 0.05], rtol=1e-6)
+
+
+@pytest.mark.parametrize("as_terminal", [False, True])
+def test_a_time_limit_is_bootstrapped_unless_it_counts_as_terminal(plan, as_terminal):
+    config = CONFIG.replace(time_limit_as_terminal=as_terminal)
+    cut = dataclasses.replace(plan, config=config)
+    state = _state(cut)
+    obs = jnp.ones((CONFIG.num_envs, *plan.obs_shape), plan.obs_dtype)
+    action = jnp.zeros((CONFIG.num_envs,), jnp.int32)
+    for t in range(CONFIG.batch_size):
+        truncated = jnp.array([t == CONFIG.batch_size - 1])
+        step = learner.Transition(obs * t, obs * t, jnp.ones(1), jnp.array([False]), truncated)
+        state = learner.store(cut, state, jnp.int32(t), action, step)
+    batch = replay.latest(state.buffer, jnp.int32(CONFIG.batch_size - 1), 1, CONFIG.gamma)
+    # One stored step ended its episode at the time limit: it bootstraps unless terminal.
+    discounts = np.asarray(batch.discount)
+    assert int((discounts == 0).sum()) == (1 if as_terminal else 0)
+    np.testing.assert_allclose(discounts[discounts > 0], CONFIG.gamma)
+    assert int(state.episodes_done) == 1
+
+
+def test_the_default_warm_up_is_sb3s_uniform_random_actions():
+    assert jaxdqn.DQNConfig().random_warmup
+    saved = jaxdqn.DQNConfig().to_dict()
+    del saved["random_warmup"]  # a run saved before the field existed trained without it
+    assert not jaxdqn.DQNConfig.from_dict(saved).random_warmup

@@ -68,6 +68,7 @@ KERAS_RL = DQNConfig(
     net_init="glorot",
     exploration_initial_eps=0.1,
     exploration_final_eps=0.1,
+    random_warmup=False,  # Keras-RL's warm-up acts with the agent's policy, not uniformly
 )
 #: The alternative: this project's config, adapted from the RL Zoo's Acrobot DQN, which it
 #: follows in learning rate, buffer, batch, target interval, train_freq and ε schedule but not
@@ -85,6 +86,7 @@ ZOO_LIKE = DQNConfig(
     exploration_fraction=0.12,
     exploration_final_eps=0.1,
     net_arch=(64, 64),
+    random_warmup=False,  # the committed runs' setting: the ε schedule from the first step
 )
 CONFIGS: dict[str, DQNConfig] = {"keras-rl": KERAS_RL, "zoo-like": ZOO_LIKE}
 ORIGINS: dict[str, str] = {

@@ -72,6 +72,7 @@ def dqn_config(steps: int, seed_group_size: int = 8) -> DQNConfig:
         exploration_fraction=0.5,
         exploration_final_eps=0.05,
         net_arch=(64, 64),
+        random_warmup=False,  # ε-greedy from the first step, as the lecture's loop acts
     )
 
 

@@ -52,6 +52,7 @@ _BASE = DQNConfig(
     exploration_final_eps=0.05,
     net_arch=(64, 64),
     cnn_channels=(16, 32),
+    random_warmup=False,  # ε-greedy from the first step, as the lecture's loop acts
 )
 #: Per scale: the config and the image side of ``ReachImage-v0`` (whose own default is 32).
 #: The lecture gives neither a budget nor an image size: both are this project's choices.

@@ -56,6 +56,7 @@ _BASE = DQNConfig(
     target_update_interval=4,  # = train_freq: the soft update at every learning step
     tau=1e-3,
     exploration="episode_decay",
+    random_warmup=False,  # Udacity's loop acts ε-greedily from the first step
     exploration_initial_eps=1.0,
     epsilon_decay=0.995,
     exploration_final_eps=0.01,
