@@ -99,6 +99,8 @@ def compare(sb3_file: Path, jaxdqn_csv: Path, figure: Path | None) -> str:
 
     rows = [json.loads(line) for line in sb3_file.read_text().splitlines()]
     ours = pd.read_csv(jaxdqn_csv)
+    if "variant" in ours:  # SB3 bootstraps through the time limit: its runs are the others
+        ours = ours[ours.variant != "time_limit_as_terminal"]
     lines = [
         "| learning_starts | protocol | jaxdqn seeds: median / mean [95% CI] | "
         "SB3 seeds: median / mean [95% CI] | SB3 − jaxdqn, mean [95% CI] |",

@@ -117,8 +117,12 @@ def test_tank_reports_the_report_protocol_beside_greedy(experiment):
     from jaxdqn.experiments.tank import PROTOCOLS
 
     scores = pd.read_csv(out / "protocol_scores.csv")
-    # Two SB3 warm-ups × two protocols × every seed × 10 episodes.
-    assert len(scores) == 2 * len(PROTOCOLS) * SEEDS * 10
+    from jaxdqn.experiments.tank import VARIANTS
+
+    # Three runs (SB3's two warm-ups, the time limit as terminal) × two protocols × every
+    # seed × 10 episodes.
+    assert len(scores) == len(VARIANTS) * len(PROTOCOLS) * SEEDS * 10
+    assert set(scores["variant"]) == set(VARIANTS)
     assert set(scores["protocol"]) == {"greedy", "report"}
     text = (out / "summary.md").read_text()
     assert "## The report's test protocol" in text and "968 and 927" in text

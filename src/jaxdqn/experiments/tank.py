@@ -124,41 +124,69 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
     _draw_learning_curve(out, result, random_scores)
     summary = _summary(scale, config, result, scores, random_scores, shown, change)
     protocol = _protocol_scores(out, scale, config, result, seeds, progress)
-    out.write_text("summary.md", summary + _protocol_summary(protocol))
+    out.write_text("summary.md", summary + _protocol_summary(protocol, scale))
+
+
+#: The runs scored under both protocols: the main run (SB3's defaults: learning_starts 100,
+#: uniform-random actions before it), SB3 1.x's warm-up, and the report's handling of the
+#: time limit (its loop, SB3 1.x's, stores the 1,000-minute cut as the episode's end).
+VARIANTS = ("sb3", "sb3_1x_warmup", "time_limit_as_terminal")
+VARIANT_LABELS = {
+    "sb3": "SB3 2.x defaults (learning_starts 100)",
+    "sb3_1x_warmup": "learning_starts {old:,} (SB3 1.x's default)",
+    "time_limit_as_terminal": "time limit as terminal",
+}
+
+
+def _variant_configs(config: DQNConfig, scale: str) -> dict[str, DQNConfig]:
+    return {
+        "sb3": config,
+        "sb3_1x_warmup": config.replace(learning_starts=OLD_SB3_LEARNING_STARTS[scale]),
+        "time_limit_as_terminal": config.replace(time_limit_as_terminal=True),
+    }
 
 
 def _protocol_scores(out: Outputs, scale: str, config: DQNConfig, result, seeds, progress):
-    """``{(learning_starts, protocol): episode scores [S, EVAL_EPISODES]}``: today's SB3
-    warm-up (the main run) and the report's SB3 1.x one, each scored both ways."""
-    old = config.replace(learning_starts=OLD_SB3_LEARNING_STARTS[scale])
-    runs = {
-        config.learning_starts: result,
-        old.learning_starts: out.train_run(
-            "dqn_old_sb3_warmup",
-            lambda: jaxdqn.train(old, ENV_ID, seeds, progress=progress),
-        ),
-    }
+    """``{(variant, protocol): episode scores [S, EVAL_EPISODES]}``: every ``VARIANTS`` run
+    (the main run is the first), each scored both ways."""
+    runs = {"sb3": result}
+    configs = _variant_configs(config, scale)
+    for name, variant in configs.items():
+        if name != "sb3":
+            runs[name] = out.train_run(
+                f"dqn_{name}", lambda c=variant: jaxdqn.train(c, ENV_ID, seeds, progress=progress)
+            )
     report_env = jaxdqn.make(
         ENV_ID, setpoint_change_step=CHANGE_STEP, setpoint_change_value=CHANGE_VALUE
     )
     scores = {}
-    for warmup, run_result in runs.items():
+    for variant, run_result in runs.items():
         for name, (epsilon, change) in PROTOCOLS.items():
             env = report_env if change else None
-            scores[warmup, name] = jaxdqn.evaluate(
+            scores[variant, name] = jaxdqn.evaluate(
                 run_result, env=env, episodes=EVAL_EPISODES, epsilon=epsilon
             )
     rows = [
-        {"learning_starts": w, "protocol": p, "seed": int(s), "episode": k, "score": float(v)}
-        for (w, p), values in scores.items()
+        {
+            "variant": v,
+            "learning_starts": configs[v].learning_starts,
+            "protocol": p,
+            "seed": int(s),
+            "episode": k,
+            "score": float(x),
+        }
+        for (v, p), values in scores.items()
         for s, row in zip(result.seeds, values, strict=True)
-        for k, v in enumerate(row)
+        for k, x in enumerate(row)
     ]
     out.write_csv("protocol_scores.csv", pd.DataFrame(rows))
     return scores
 
 
-def _protocol_summary(scores: dict) -> str:
+def _protocol_summary(scores: dict, scale: str) -> str:
+    labels = {
+        v: label.format(old=OLD_SB3_LEARNING_STARTS[scale]) for v, label in VARIANT_LABELS.items()
+    }
     lines = [
         "",
         "## The report's test protocol",
@@ -166,36 +194,36 @@ def _protocol_summary(scores: dict) -> str:
         "Each seed's mean score over its evaluation episodes, then over seeds [95% bootstrap "
         "CI]. *report*: ε = 0.05 (SB3's `predict` without `deterministic=True`) and the set "
         f"point moved to {CHANGE_VALUE:.0f} at step {CHANGE_STEP}; *greedy*: jaxdqn's "
-        "evaluation. `learning_starts` 50,000 is SB3's default before 2.3.0 (the report's SB3 "
-        "1.x), 100 today's. Where the report's 968 and 927 fall among single test episodes: "
-        "their percentile in each cell's episode scores (all seeds).",
+        "evaluation. Every run acts uniformly at random before `learning_starts`, as SB3 does. "
+        "`learning_starts` 50,000 is SB3's default before 2.3.0 (the report imports `gym`, "
+        "which suggests an SB3 1.x: this project's inference), 100 today's. *Time limit as "
+        "terminal*: the 1,000-minute cut ends the episode without a bootstrap, as the report's "
+        "SB3 1.x stored it; the other runs bootstrap through it. Where the report's 968 and 927 "
+        "fall among single test episodes: their percentile in each cell's episode scores "
+        "(all seeds).",
         "",
-        "| learning_starts | protocol | median seed score [95% CI] | mean [95% CI] | "
+        "| run | protocol | median seed score [95% CI] | mean [95% CI] | "
         "episodes ≥ 900 | percentile of 927 / 968 |",
         "|---|---|---|---|---|---|",
     ]
-    for (warmup, name), values in scores.items():
+    for (variant, name), values in scores.items():
         summary = stats.summarize(values.mean(axis=1))
         episodes = values.reshape(-1)
         below = [100.0 * np.mean(episodes < x) for x in (927, 968)]
         lines.append(
-            f"| {warmup:,} | {name} | {format_ci(summary, 'median')} | "
+            f"| {labels[variant]} | {name} | {format_ci(summary, 'median')} | "
             f"{format_ci(summary)} | {np.mean(episodes >= 900):.0%} | "
             f"{below[0]:.0f} / {below[1]:.0f} |"
         )
-    report = {w: scores[w, "report"].reshape(-1) for w, _ in scores}
-    spans = {w: np.quantile(v, [0.025, 0.975]) for w, v in report.items()}
-    inside = {w: all(lo <= x <= hi for x in (927, 968)) for w, (lo, hi) in spans.items()}
+    report = {v: scores[v, "report"].reshape(-1) for v, _ in scores}
+    spans = {v: np.quantile(x, [0.025, 0.975]) for v, x in report.items()}
+    inside = {v: all(lo <= x <= hi for x in (927, 968)) for v, (lo, hi) in spans.items()}
     words = "; ".join(
-        f"with learning_starts {w:,} the middle 95% of report-protocol episodes is "
-        f"[{lo:.0f}, {hi:.0f}], which {'holds' if inside[w] else 'does not hold'} both"
-        for w, (lo, hi) in spans.items()
+        f"{labels[v]}: the middle 95% of report-protocol episodes is "
+        f"[{lo:.0f}, {hi:.0f}], which {'holds' if inside[v] else 'does not hold'} both"
+        for v, (lo, hi) in spans.items()
     )
-    lines += [
-        "",
-        f"Do 968 and 927 fall inside jaxdqn's distribution? {words[0].upper()}{words[1:]}.",
-        "",
-    ]
+    lines += ["", f"Do 968 and 927 fall inside jaxdqn's distribution? {words}.", ""]
     return "\n".join(lines)
 
 
