@@ -168,7 +168,7 @@ def timed_train(config: Any, env: Any, seeds: int) -> TimedTrain:
     )
     total = time.perf_counter() - start
     (step0, time0, cpu0), (step1, time1, cpu1) = marks[0], marks[-1]
-    num_groups = -(-seeds // config.seed_group_size)
+    num_groups = -(-seeds // result.config.seed_group_size)  # as the run chose it
     return TimedTrain(
         result=result,
         devices=min(len(jax.devices()), num_groups),

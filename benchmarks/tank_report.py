@@ -50,7 +50,8 @@ def main(argv: list[str] | None = None) -> int:
         f"(lr {config.learning_rate}, buffer {config.buffer_size:,}, batch {config.batch_size}, "
         f"train_freq {config.train_freq}, target every {config.target_update_interval:,}, "
         f"ε 1 → {config.exploration_final_eps} over {config.exploration_fraction:.0%}, "
-        f"net {list(config.net_arch)}); seed_group_size {config.seed_group_size}"
+        f"net {list(config.net_arch)}, random actions before learning_starts "
+        f"{config.learning_starts}); seed_group_size chosen per backend (8 on the CPU)"
     )
     print(f"seeds 0..{args.seeds - 1} on {args.env}; evaluate: {args.episodes} greedy episodes")
     print(flush=True)
