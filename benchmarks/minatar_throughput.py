@@ -523,12 +523,17 @@ def profile(env: Any, args: argparse.Namespace, rows: list[dict]) -> dict[str, A
     return {"rates": rates, "share_of_training_frame": share}
 
 
-def summary(headline: dict, paper: dict | None, flops: dict, peak: float) -> dict[str, Any]:
-    ours = headline["frames_per_s"]
+def summary(rows: list[dict], paper: dict | None, flops: dict, peak: float) -> dict[str, Any]:
+    """The headline (the first row) against the paper's script, and every row's ratio. Per
+    core: jaxdqn's process uses every core (one device per core, or one device's intra-op
+    threads), the paper's script one."""
+    headline, ours = rows[0], rows[0]["frames_per_s"]
+    cores = len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else os.cpu_count()
     out = {
         "jaxdqn_frames_per_s": ours,
         "jaxdqn_flop_fraction": ours * flops["xla_frame"] / peak,
         "peak_flops": peak,
+        "cores": cores,
     }
     print(
         f"jaxdqn, {headline['seeds']} seeds (G={headline['group_size']}, "
@@ -539,7 +544,7 @@ def summary(headline: dict, paper: dict | None, flops: dict, peak: float) -> dic
     )
     if paper is None:
         return out
-    theirs, cores = paper["frames_per_s"], headline["devices"]
+    theirs = paper["frames_per_s"]
     out.update(
         paper_frames_per_s=theirs,
         ratio=ours / theirs,
@@ -554,6 +559,13 @@ def summary(headline: dict, paper: dict | None, flops: dict, peak: float) -> dic
         f"ratio jaxdqn / paper: {out['ratio']:.2f}×; per core (jaxdqn on {cores} cores, the "
         f"paper's script on 1): {out['ratio_per_core']:.2f}×"
     )
+    for row in rows[1:]:
+        ratio = row["frames_per_s"] / theirs
+        print(
+            f"  G={row['group_size']} ({row['devices']} device{'s' * (row['devices'] > 1)}): "
+            f"{ratio:.2f}×, "
+            f"{ratio / cores:.2f}× per core"
+        )
     return out
 
 
@@ -607,7 +619,7 @@ def main(argv: list[str] | None = None) -> int:
         f"{peaks[1] / 1e9:,.1f} at the end; the higher is the peak"
     )
     print("\n## summary")
-    result = summary(rows[0], paper, flops, max(peaks))
+    result = summary(rows, paper, flops, max(peaks))
     print(f"peak RSS {_common.peak_rss_mib():.0f} MiB; {_common.load_now()}")
     record = {"benchmark": "minatar_throughput", "command": _common.command_line()}
     record.update(machine=info, paper=paper, rows=rows, profile=pieces, flops=flops)
