@@ -486,7 +486,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     warmup = presets.MINATAR.learning_starts
     if args.paper_frames[1] <= args.paper_frames[0] or args.paper_frames[0] <= warmup:
         parser.error(
-            f"--paper-frames: SHORT must exceed the {warmup:,} warm-up frames and LONG must exceed SHORT"
+            f"--paper-frames: SHORT must exceed the {warmup:,} warm-up frames, "
+            "and LONG must exceed SHORT"
         )
     # The trainer's chunks divide the run: a multiple of 5,000 makes the first chunk (the
     # untimed one) exactly the warm-up, and every timed frame a training frame.
