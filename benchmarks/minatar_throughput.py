@@ -25,7 +25,7 @@ alone on random batches, each laid out as the trainer lays out its seeds.
 
     python benchmarks/minatar_throughput.py --paper-script MinAtar/examples/dqn.py
     python benchmarks/minatar_throughput.py --quick --paper-script MinAtar/examples/dqn.py
-    python benchmarks/minatar_throughput.py            # jaxdqn's side only, and how to add the other
+    python benchmarks/minatar_throughput.py          # jaxdqn alone, and how to add the paper's
 """
 
 from __future__ import annotations
@@ -587,7 +587,8 @@ def paper_side(args: argparse.Namespace) -> dict[str, Any] | None:
 
 def print_flops(flops: dict[str, float]) -> None:
     print(
-        f"  FLOPs per training frame of a seed: XLA's cost analysis {flops['xla_frame'] / 1e6:.2f} M "
+        f"  FLOPs per training frame of a seed: XLA's cost analysis "
+        f"{flops['xla_frame'] / 1e6:.2f} M "
         f"(the update {flops['xla_update'] / 1e6:.2f} M, the acting forward "
         f"{flops['xla_act'] / 1e6:.3f} M); by hand {flops['by_hand_frame'] / 1e6:.2f} M "
         f"(matmuls only; the conv {flops['by_hand_conv_share']:.1%} of a forward)"
