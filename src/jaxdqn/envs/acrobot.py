@@ -15,7 +15,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxdqn.envs.core import Box, Environment, EnvParams, EnvState
+from jaxdqn.envs.core import Box, Environment, EnvParams, EnvState, frame_size
 
 _PI = math.pi
 _TWO_PI = 2.0 * math.pi
@@ -127,9 +127,7 @@ class Acrobot(Environment[AcrobotState, AcrobotParams]):
         if book_or_nips not in ("book", "nips"):
             raise ValueError(f"book_or_nips must be 'book' or 'nips', got {book_or_nips!r}")
         self.book_or_nips = book_or_nips
-        self.render_size = tuple(int(s) for s in render_size)
-        if len(self.render_size) != 2 or min(self.render_size) < 8:
-            raise ValueError(f"render_size must be (height, width) >= 8, got {render_size!r}")
+        self.render_size = frame_size(render_size)
 
     @property
     def default_params(self) -> AcrobotParams:

@@ -14,7 +14,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxdqn.envs.core import Box, Environment, EnvParams, EnvState
+from jaxdqn.envs.core import Box, Environment, EnvParams, EnvState, frame_size
 
 #: Gymnasium's ``theta_threshold_radians``, written as it writes it: 12°.
 _THETA_THRESHOLD_RADIANS = 12 * 2 * math.pi / 360
@@ -131,9 +131,7 @@ class CartPole(Environment[CartPoleState, CartPoleParams]):
                 f"got {kinematics_integrator!r}"
             )
         self.kinematics_integrator = kinematics_integrator
-        self.render_size = tuple(int(s) for s in render_size)
-        if len(self.render_size) != 2 or min(self.render_size) < 8:
-            raise ValueError(f"render_size must be (height, width) >= 8, got {render_size!r}")
+        self.render_size = frame_size(render_size)
 
     @property
     def default_params(self) -> CartPoleParams:

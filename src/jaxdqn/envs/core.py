@@ -40,6 +40,17 @@ TEnvState = TypeVar("TEnvState", bound=EnvState)
 TEnvParams = TypeVar("TEnvParams", bound=EnvParams)
 
 
+def frame_size(render_size: Any) -> tuple[int, int]:
+    """``render_size`` as ``(height, width)`` of a rendered frame, each at least 8 pixels."""
+    try:
+        size = tuple(int(s) for s in render_size)
+    except (TypeError, ValueError):
+        size = ()
+    if len(size) != 2 or min(size) < 8:
+        raise ValueError(f"render_size must be (height, width) >= 8, got {render_size!r}")
+    return size
+
+
 class Space(abc.ABC):
     """A jittable space, compatible with gymnax's ``spaces``."""
 

@@ -12,7 +12,7 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxdqn.envs.core import Box, Environment, EnvParams, EnvState
+from jaxdqn.envs.core import Box, Environment, EnvParams, EnvState, frame_size
 
 
 @struct.dataclass
@@ -100,9 +100,7 @@ class MountainCar(Environment[MountainCarState, MountainCarParams]):
     render_fps = 30  # Gymnasium's metadata
 
     def __init__(self, render_size: tuple[int, int] = (128, 192)):
-        self.render_size = tuple(int(s) for s in render_size)
-        if len(self.render_size) != 2 or min(self.render_size) < 8:
-            raise ValueError(f"render_size must be (height, width) >= 8, got {render_size!r}")
+        self.render_size = frame_size(render_size)
 
     @property
     def default_params(self) -> MountainCarParams:
