@@ -61,7 +61,7 @@ def _fake_versions(monkeypatch, **versions):
     monkeypatch.setattr(deps, "installed_version", version)
 
 
-def test_an_incompatible_mujoco_is_named_with_its_version_and_bound(monkeypatch):
+def test_d9_an_incompatible_mujoco_is_named_with_its_version_and_bound(monkeypatch):
     _fake_versions(monkeypatch, mujoco="4.1.0")
     with pytest.raises(deps.DependencyError) as raised:
         jaxdqn.make("BraxReach-v0")
@@ -70,13 +70,13 @@ def test_an_incompatible_mujoco_is_named_with_its_version_and_bound(monkeypatch)
     assert "geom_solmix" in message and "option" not in message
 
 
-def test_a_missing_brax_names_the_extra(monkeypatch):
+def test_d9_a_missing_brax_names_the_extra(monkeypatch):
     _fake_versions(monkeypatch, brax=None)
     with pytest.raises(deps.DependencyError, match=r"brax is not installed.*jaxdqn\[brax\]"):
         jaxdqn.make("BraxReacher-v0")
 
 
-def test_an_error_inside_brax_is_not_blamed_on_options(monkeypatch):
+def test_d9_an_error_inside_brax_is_not_blamed_on_options(monkeypatch):
     from jaxdqn.envs import brax_reach
 
     def broken(*args, **kwargs):
@@ -89,7 +89,7 @@ def test_an_error_inside_brax_is_not_blamed_on_options(monkeypatch):
         jaxdqn.make("BraxReach-v0")
 
 
-def test_a_missing_box2d_names_the_extra(monkeypatch):
+def test_d13_a_missing_box2d_names_the_extra(monkeypatch):
     def make(name, **kwargs):
         raise gymnasium.error.DependencyNotInstalled(
             'Box2D is not installed, run `pip install "gymnasium[box2d]"`'
@@ -100,6 +100,6 @@ def test_a_missing_box2d_names_the_extra(monkeypatch):
         inspect_env("gymnasium:LunarLander-v3")
 
 
-def test_a_bad_gymnasium_keyword_is_a_value_error_naming_it():
+def test_d13_a_bad_gymnasium_keyword_is_a_value_error_naming_it():
     with pytest.raises(ValueError, match=r"CartPole-v1.*no_such_option"):
         inspect_env(("gymnasium:CartPole-v1", {"no_such_option": 1}))
