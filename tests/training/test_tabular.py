@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 import jaxdqn
-from jaxdqn.agents.tabular import QLearningConfig, train_tabular
+from jaxdqn.agents.tabular import QLearningConfig, TabularResult, train_tabular
 from jaxdqn.envs.maze import MazeState
 from jaxdqn.experiments.maze_analysis import greedy_success, start_goal_pairs
 
@@ -87,9 +87,26 @@ def test_converges_to_value_iteration_with_random_start_and_goal():
     history = greedy_success(result, (env, params), over_history=True)
     assert history.shape == (2, config.num_history, n * (n - 1))
     assert not history[:, 0].all()  # an all-zero table always goes "up"
+    assert_solved_matches_history(result, history)
 
 
-def test_one_seed_alone_equals_that_seed_in_a_batch_on_any_device_count():
+def assert_solved_matches_history(result, history):
+    """The in-loop check after every episode equals ``greedy_success`` of the recorded
+    tables at the episodes they were recorded, and ``episodes_to_solve`` /
+    ``steps_to_solve`` read its first success."""
+    every = result.config.history_every
+    recorded = result.episode_solved[:, every - 1 :: every]  # after episodes every, 2*every, ...
+    np.testing.assert_array_equal(recorded, history[:, 1:].all(axis=-1))
+    solved = result.episode_solved
+    assert solved.any(axis=1).all() and not solved.all(axis=1).any()
+    episodes = result.episodes_to_solve()
+    for i in range(result.num_seeds):
+        first = int(np.flatnonzero(solved[i])[0])
+        assert episodes[i] == first + 1
+        assert result.steps_to_solve()[i] == result.episode_lengths[i, : first + 1].sum()
+
+
+def test_one_seed_alone_equals_that_seed_in_a_batch_on_any_device_count(tmp_path):
     env, params = jaxdqn.make("Maze-v0", layout=SMALL, random_goal=True)
     config = QLearningConfig(
         episodes=60, alpha=0.3, epsilon_schedule="linear", epsilon=1.0, history_every=20
@@ -97,10 +114,22 @@ def test_one_seed_alone_equals_that_seed_in_a_batch_on_any_device_count():
     batch = train_tabular(config, (env, params), seeds=[4, 7, 9])
     alone = train_tabular(config, (env, params), seeds=[7])
     one_device = train_tabular(config, (env, params), seeds=[4, 7, 9], devices=jax.devices()[:1])
-    for name in ("episode_returns", "episode_lengths", "q_table", "q_history"):
+    for name in ("episode_returns", "episode_lengths", "episode_solved", "q_table", "q_history"):
         np.testing.assert_array_equal(getattr(alone, name)[0], getattr(batch, name)[1], name)
         np.testing.assert_array_equal(getattr(one_device, name), getattr(batch, name), name)
     assert not np.array_equal(batch.q_table[0], batch.q_table[1])
+    # Random goal: 9 pairs padded to the 10 free cells, checked after every episode.
+    history = greedy_success(batch, (env, params), over_history=True)
+    np.testing.assert_array_equal(batch.episode_solved[:, 19::20], history[:, 1:].all(axis=-1))
+    # Saved and loaded whole; a file without a field is refused by name, not half-loaded.
+    loaded = TabularResult.load(alone.save(tmp_path / "alone.npz"))
+    for name in TabularResult._ARRAYS:
+        np.testing.assert_array_equal(getattr(loaded, name), getattr(alone, name), name)
+    with np.load(tmp_path / "alone.npz") as data:
+        partial = {k: data[k] for k in data.files if k != "episode_solved"}
+    np.savez(tmp_path / "partial.npz", **partial)
+    with pytest.raises(ValueError, match="episode_solved"):
+        TabularResult.load(tmp_path / "partial.npz")
     # Episodes run to the time limit or to the goal, and pay what the maze pays.
     lengths = batch.episode_lengths
     assert ((lengths >= 1) & (lengths <= 40)).all()

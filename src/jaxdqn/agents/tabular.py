@@ -120,6 +120,9 @@ class TabularResult:
     episode_returns: np.ndarray  # float32 [S, episodes]: undiscounted return
     episode_lengths: np.ndarray  # int32 [S, episodes]: steps taken
     episode_reached_goal: np.ndarray  # bool [S, episodes]: the episode terminated at the goal
+    # bool [S, episodes]: after the episode, the greedy policy (argmax, first on ties) reaches
+    # the goal within the time limit for every (start, goal) pair the reset can draw
+    episode_solved: np.ndarray
     q_table: np.ndarray  # float32 [S, F, F, 4]: after the last episode
     q_history: np.ndarray  # float32 [S, H, F, F, 4]: after config.history_episodes
     wall_time: float = float("nan")
@@ -132,11 +135,29 @@ class TabularResult:
     def history_episodes(self) -> np.ndarray:
         return self.config.history_episodes
 
+    def episodes_to_solve(self) -> np.ndarray:
+        """``float64 [S]``: episodes trained when ``episode_solved`` first holds (nan: never
+        within the run)."""
+        solved = np.asarray(self.episode_solved, bool)
+        first = np.argmax(solved, axis=1) + 1
+        return np.where(solved.any(axis=1), first, np.nan).astype(np.float64)
+
+    def steps_to_solve(self) -> np.ndarray:
+        """``float64 [S]``: environment steps taken until ``episode_solved`` first holds (the
+        lengths of those episodes summed; nan: never)."""
+        episodes = self.episodes_to_solve()
+        steps = np.cumsum(np.asarray(self.episode_lengths, np.int64), axis=1)
+        done = np.isfinite(episodes)
+        index = np.where(done, episodes, 1).astype(np.int64) - 1
+        taken = np.take_along_axis(steps, index[:, None], axis=1)[:, 0]
+        return np.where(done, taken, np.nan).astype(np.float64)
+
     _ARRAYS: ClassVar[tuple[str, ...]] = (
         "seeds",
         "episode_returns",
         "episode_lengths",
         "episode_reached_goal",
+        "episode_solved",
         "q_table",
         "q_history",
     )
@@ -165,6 +186,12 @@ class TabularResult:
     @classmethod
     def load(cls, path: str | os.PathLike) -> TabularResult:
         with np.load(path, allow_pickle=False) as data:
+            missing = [name for name in cls._ARRAYS if name not in data]
+            if missing:
+                raise ValueError(
+                    f"{path} has no {', '.join(missing)}: it was saved by a jaxdqn without "
+                    "them; train again"
+                )
             meta = json.loads(str(data["meta"]))
             arrays = {name: np.asarray(data[name]) for name in cls._ARRAYS}
         return cls(
@@ -213,6 +240,62 @@ def state_cells(env: Maze, state: MazeState) -> tuple[jax.Array, jax.Array]:
     cell = env.cell_index(state.position[0], state.position[1])
     goal = env.cell_index(state.goal[0], state.goal[1])
     return cell, goal
+
+
+def start_goal_pairs(env: Maze, params: MazeParams) -> np.ndarray:
+    """``int [P, 2]``: every ``(start cell, goal cell)`` the environment's reset can draw.
+
+    Fixed start and goal: the one pair ``(S, G)``. ``random_start``: every start other than
+    ``G``. ``random_goal``: every goal other than ``S`` from ``S``. Both: every ordered pair
+    of distinct free cells.
+    """
+    cells = np.arange(env.num_free_cells)
+    start = int(env.cell_index_map[env.start_cell[1], env.start_cell[0]])
+    goal = int(env.cell_index_map[env.goal_cell[1], env.goal_cell[0]])
+    random_start = bool(np.asarray(params.random_start))
+    random_goal = bool(np.asarray(params.random_goal))
+    goals = cells if random_goal else [goal]
+    starts = cells if random_start else [start]
+    pairs = [(s, g) for g in goals for s in starts if s != g]
+    return np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
+
+
+def next_cell_table(env: Maze) -> np.ndarray:
+    """``int [F, 4]``: the free cell reached by each action from each free cell."""
+    positions = jnp.asarray(env.free_cells)
+    actions = jnp.arange(4)
+    moved = jax.vmap(lambda p: jax.vmap(lambda a: env.next_position(p, a))(actions))(positions)
+    return np.asarray(env.cell_index(moved[..., 0], moved[..., 1]))
+
+
+def greedy_reaches(
+    moves: jax.Array, q: jax.Array, starts: jax.Array, goals: jax.Array, limit: int
+) -> jax.Array:
+    """``bool [P]``: does the greedy policy of ``q [F, F, 4]`` (``argmax_a``, first on ties)
+    walk from ``starts [P]`` to ``goals [P]`` within ``limit`` steps? ``moves [F, 4]`` is
+    ``next_cell_table``. The maze is deterministic, so one walk per pair decides it."""
+    policy = jnp.argmax(q, axis=-1)  # [F, F]: action of (cell, goal)
+
+    def step(carry, _):
+        cell, reached = carry
+        cell = moves[cell, policy[cell, goals]]
+        return (cell, reached | (cell == goals)), None
+
+    init = (starts, jnp.zeros(starts.shape, bool))
+    (_, reached), _ = jax.lax.scan(step, init, None, length=limit)
+    return reached
+
+
+def padded_pairs(env: Maze, params: MazeParams) -> tuple[np.ndarray, np.ndarray]:
+    """``(starts, goals)``, ``int32 [P']``: ``start_goal_pairs`` padded to ``P' =
+    max(P, F)`` by repeating the first pair, so that the fixed, random-start and random-goal
+    settings of one layout share one compiled training program; a repeated pair changes
+    neither "every pair solved" nor its cost's shape."""
+    pairs = start_goal_pairs(env, params)
+    size = max(len(pairs), env.num_free_cells)
+    if len(pairs):
+        pairs = np.concatenate([pairs, np.repeat(pairs[:1], size - len(pairs), axis=0)])
+    return pairs[:, 0].astype(np.int32), pairs[:, 1].astype(np.int32)
 
 
 def greedy_with_random_ties(key: jax.Array, q_row: jax.Array) -> jax.Array:
@@ -296,14 +379,18 @@ def maze_key(env: Maze) -> tuple:
 
 
 def _make_train(env: Maze, config: QLearningConfig, limit: int):
-    """``(seeds int32 [S], params) -> (q [S,F,F,4], history [S,H,F,F,4], returns [S,E],
-    lengths [S,E], reached [S,E])``: one device's block of seeds.
+    """``(seeds int32 [S], params, starts [P], goals [P]) -> (q [S,F,F,4], history
+    [S,H,F,F,4], returns [S,E], lengths [S,E], reached [S,E], solved [S,E])``: one device's
+    block of seeds.
 
     Shape of a run, PureJaxRL's for tabular:
 
     - ``episode(seed, q, e)`` is one episode of one seed: a reset, then a ``lax.scan`` over the
       fixed ``max_steps_in_episode`` steps; a step after the episode ended changes nothing
       (masking, not a ``lax.cond``, so ``vmap`` never runs two branches around the table).
+    - After every episode, each seed's greedy policy walks every ``(starts, goals)`` pair
+      (``greedy_reaches``): ``solved`` is whether it reached every goal, so "episodes until
+      solved" is exact, not rounded up to the next recorded table.
     - A ``lax.scan`` over blocks of ``history_every`` episodes, each a ``lax.scan`` over its
       episodes, records a copy of every seed's table after each block.
     - Every random draw of seed ``s`` in episode ``e`` comes from ``fold_in(key(s), e)``
@@ -314,47 +401,55 @@ def _make_train(env: Maze, config: QLearningConfig, limit: int):
     every = config.history_every
     blocks = config.episodes // every
     remainder = config.episodes - blocks * every
+    moves = jnp.asarray(next_cell_table(env))
 
-    def run_episodes(q, seed_keys, params, first_episode, count):
-        def body(q, e):
-            return jax.vmap(lambda k, table: _episode(env, params, config, limit, k, table, e))(
-                seed_keys, q
+    def run_episodes(q, seed_keys, params, pairs, first_episode, count):
+        def one_seed(key, table, e):
+            table, (episode_return, length, reached) = _episode(
+                env, params, config, limit, key, table, e
             )
+            solved = greedy_reaches(moves, table, *pairs, limit).all()
+            return table, (episode_return, length, reached, solved)
+
+        def body(q, e):
+            return jax.vmap(lambda k, table: one_seed(k, table, e))(seed_keys, q)
 
         episodes = first_episode + jnp.arange(count, dtype=jnp.int32)
         return jax.lax.scan(body, q, episodes)  # logs [count, S]
 
-    def train_block(seeds, params):
+    def train_block(seeds, params, starts, goals):
         seed_keys = jax.vmap(jax.random.key)(seeds)
         q0 = jnp.full((seeds.shape[0], num_cells, num_cells, 4), config.initial_q, jnp.float32)
+        pairs = (starts, goals)
 
         def block(q, b):
-            q, logs = run_episodes(q, seed_keys, params, b * every, every)
+            q, logs = run_episodes(q, seed_keys, params, pairs, b * every, every)
             return q, (q, logs)
 
         q, (history, logs) = jax.lax.scan(block, q0, jnp.arange(blocks, dtype=jnp.int32))
         # [blocks, every, S] -> [blocks * every, S]
         logs = jax.tree.map(lambda x: x.reshape((blocks * every, *x.shape[2:])), logs)
         if remainder:
-            q, tail = run_episodes(q, seed_keys, params, blocks * every, remainder)
+            q, tail = run_episodes(q, seed_keys, params, pairs, blocks * every, remainder)
             logs = jax.tree.map(lambda a, b: jnp.concatenate([a, b]), logs, tail)
         history = jnp.concatenate([q0[None], history])  # [H, S, ...]
-        returns, lengths, reached = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), logs)
-        return q, jnp.swapaxes(history, 0, 1), returns, lengths, reached
+        returns, lengths, reached, solved = jax.tree.map(lambda x: jnp.swapaxes(x, 0, 1), logs)
+        return q, jnp.swapaxes(history, 0, 1), returns, lengths, reached, solved
 
     return train_block
 
 
 def _compiled_train(env: Maze, config: QLearningConfig, limit: int, devices: list) -> Any:
-    """``(seeds [S], params) -> outputs [S, ...]`` on host: each device runs the one-device
-    program on its contiguous block of seeds (``on_each_device``, as the DQN driver)."""
+    """``(seeds [S], params, starts [P], goals [P]) -> outputs [S, ...]`` on host: each device
+    runs the one-device program on its contiguous block of seeds (``on_each_device``, as the
+    DQN driver)."""
     key = ("train", maze_key(env), config, limit)
     program = cached_program(key, lambda: jax.jit(_make_train(env, config, limit)))
 
-    def train(seeds: np.ndarray, params: Any) -> tuple[np.ndarray, ...]:
+    def train(seeds: np.ndarray, params: Any, starts, goals) -> tuple[np.ndarray, ...]:
         blocks = np.split(seeds, len(devices))
         calls = [
-            (jax.device_put(block, device), jax.device_put(params, device))
+            jax.device_put((block, params, starts, goals), device)
             for block, device in zip(blocks, devices, strict=True)
         ]
         outputs = jax.device_get(on_each_device(program, calls))
@@ -411,9 +506,9 @@ def train_tabular(
     ).astype(np.int32)
     train = _compiled_train(maze, config, time_limit(params), devices)
     start = time.perf_counter()
-    outputs = train(padded_seeds, jax.tree.map(np.asarray, params))
+    outputs = train(padded_seeds, jax.tree.map(np.asarray, params), *padded_pairs(maze, params))
     wall_time = time.perf_counter() - start
-    q, history, returns, lengths, reached = (x[: len(seed_values)] for x in outputs)
+    q, history, returns, lengths, reached, solved = (x[: len(seed_values)] for x in outputs)
     return TabularResult(
         env_id=env_id,
         config=config,
@@ -422,6 +517,7 @@ def train_tabular(
         episode_returns=returns,
         episode_lengths=lengths,
         episode_reached_goal=reached,
+        episode_solved=solved,
         q_table=q,
         q_history=history,
         wall_time=wall_time,

@@ -14,38 +14,15 @@ from jaxdqn.agents.tabular import (
     TabularResult,
     cached_program,
     choose_action,
+    greedy_reaches,
     maze_key,
+    next_cell_table,
     resolve_maze,
+    start_goal_pairs,
     state_cells,
     time_limit,
 )
 from jaxdqn.envs.maze import Maze, MazeParams, MazeState
-
-
-def start_goal_pairs(env: Maze, params: MazeParams) -> np.ndarray:
-    """``int [P, 2]``: every ``(start cell, goal cell)`` the environment's reset can draw.
-
-    Fixed start and goal: the one pair ``(S, G)``. ``random_start``: every start other than
-    ``G``. ``random_goal``: every goal other than ``S`` from ``S``. Both: every ordered pair
-    of distinct free cells.
-    """
-    cells = np.arange(env.num_free_cells)
-    start = int(env.cell_index_map[env.start_cell[1], env.start_cell[0]])
-    goal = int(env.cell_index_map[env.goal_cell[1], env.goal_cell[0]])
-    random_start = bool(np.asarray(params.random_start))
-    random_goal = bool(np.asarray(params.random_goal))
-    goals = cells if random_goal else [goal]
-    starts = cells if random_start else [start]
-    pairs = [(s, g) for g in goals for s in starts if s != g]
-    return np.asarray(pairs, dtype=np.int64).reshape(-1, 2)
-
-
-def next_cell_table(env: Maze) -> np.ndarray:
-    """``int [F, 4]``: the free cell reached by each action from each free cell."""
-    positions = jnp.asarray(env.free_cells)
-    actions = jnp.arange(4)
-    moved = jax.vmap(lambda p: jax.vmap(lambda a: env.next_position(p, a))(actions))(positions)
-    return np.asarray(env.cell_index(moved[..., 0], moved[..., 1]))
 
 
 def greedy_success_of_tables(
@@ -66,16 +43,7 @@ def greedy_success_of_tables(
         moves = jnp.asarray(next_cell_table(env))
 
         def success(q, starts, goals):  # [F, F, 4] -> [P]
-            policy = jnp.argmax(q, axis=-1)  # [F, F]: action of (cell, goal)
-
-            def step(carry, _):
-                cell, reached = carry
-                cell = moves[cell, policy[cell, goals]]
-                return (cell, reached | (cell == goals)), None
-
-            init = (starts, jnp.zeros(starts.shape, bool))
-            (_, reached), _ = jax.lax.scan(step, init, None, length=limit)
-            return reached
+            return greedy_reaches(moves, q, starts, goals, limit)
 
         return jax.jit(
             lambda tables, starts, goals: jax.lax.map(

@@ -86,20 +86,6 @@ def _log(progress: bool, text: str) -> None:
 # --------------------------------------------------------------------------------------------
 
 
-def episodes_to_success(history_success: np.ndarray, history_episodes: np.ndarray) -> np.ndarray:
-    """``[S]``: first recorded episode whose greedy policy solves every pair (nan: never).
-
-    ``history_success``: ``bool [S, H, P]``. Success is the lecture's "can the final
-    trajectory reach the goal", made exact: the greedy policy reaches the goal within 40 steps
-    from every start the setting can draw (random start) or for every goal it can draw
-    (random goal), checked on every recorded table (every ``history_every`` episodes). A seed
-    that never succeeds is counted at the budget in the summary (a lower bound) and reported.
-    For DQN, success is read on the final network only."""
-    solved = history_success.all(axis=-1)  # [S, H]
-    first = np.argmax(solved, axis=1)
-    return np.where(solved.any(axis=1), history_episodes[first], np.nan).astype(np.float64)
-
-
 def all_observations(env) -> np.ndarray:
     """``float32 [F, F, 4]``: the observation ``(x, y, goal_x, goal_y)`` of every (cell, goal)."""
     n = env.num_free_cells
@@ -271,7 +257,11 @@ def _tabular_measures(out: Outputs, setting: str, env, params, config, result, r
     metrics rows and writes its ``.npz`` and its two GIFs."""
     goal_cell = _goal_cell(env)
     history_success = maze_analysis.greedy_success(result, (env, params), over_history=True)
-    to_success = episodes_to_success(history_success, result.history_episodes)
+    # Success is the lecture's "can the final trajectory reach the goal", made exact: the
+    # greedy policy reaches the goal within 40 steps from every start the setting can draw
+    # (random start) or for every goal it can draw (random goal), checked after every episode.
+    to_success = result.episodes_to_solve()
+    steps_to_success = result.steps_to_solve()
     final_success = history_success[:, -1].mean(axis=-1)
     tail = max(1, config.episodes // 10)
     for i, seed in enumerate(result.seeds):
@@ -281,6 +271,7 @@ def _tabular_measures(out: Outputs, setting: str, env, params, config, result, r
                 "setting": setting,
                 "seed": int(seed),
                 "episodes_to_success": to_success[i],
+                "env_steps_to_success": steps_to_success[i],
                 "solved_within_budget": bool(np.isfinite(to_success[i])),
                 "final_success_fraction": float(final_success[i]),
                 "mean_return_last_10pct": float(result.episode_returns[i, -tail:].mean()),
@@ -297,6 +288,7 @@ def _tabular_measures(out: Outputs, setting: str, env, params, config, result, r
         history_success_fraction=history_success.mean(axis=-1),
         history_state_values_goal_G=maze_analysis.state_values(result.q_history, goal_cell),
         episodes_to_success=to_success,
+        env_steps_to_success=steps_to_success,
     )
     stages = {"early": 1, "middle": config.num_history // 2, "final": config.num_history - 1}
     frames = trajectory_frames(env, params, result, stages)
@@ -324,6 +316,7 @@ def _dqn_measures(setting: str, env, params, dqn: DQNConfig, dqn_result, rows: l
                 "setting": setting,
                 "seed": int(seed),
                 "episodes_to_success": np.nan,
+                "env_steps_to_success": np.nan,
                 "solved_within_budget": bool(dqn_final[i].all()),
                 "final_success_fraction": float(dqn_final[i].mean()),
                 "mean_return_last_10pct": float(returns[-max(1, len(returns) // 10) :].mean()),
@@ -418,10 +411,20 @@ def _summary(metrics, config: QLearningConfig, dqn: DQNConfig, seeds: int, scale
         "dqn_config": dqn.to_dict(),
     }
     table = metrics[metrics.learner == "tabular"]
-    tabular_lines, numbers["tabular"], censored = _tabular_table(table, config)
+    tabular_lines, numbers["tabular"], censored = _tabular_table(table, "episodes_to_success")
+    step_lines, numbers["tabular_env_steps"], censored_steps = _tabular_table(
+        table, "env_steps_to_success"
+    )
     mean_ratio = ratio_interval(censored["random_goal"], censored["random_start"], np.mean)
     iqm_ratio = ratio_interval(censored["random_goal"], censored["random_start"], iqm_along)
-    numbers["ratio_random_goal_over_random_start"] = {"mean": mean_ratio, "iqm": iqm_ratio}
+    steps_ratio = ratio_interval(
+        censored_steps["random_goal"], censored_steps["random_start"], np.mean
+    )
+    numbers["ratio_random_goal_over_random_start"] = {
+        "mean": mean_ratio,
+        "iqm": iqm_ratio,
+        "mean_env_steps": steps_ratio,
+    }
     goal_unsolved = int(
         (
             ~np.isfinite(
@@ -435,16 +438,22 @@ def _summary(metrics, config: QLearningConfig, dqn: DQNConfig, seeds: int, scale
         "",
         f"Scale `{scale}`: {seeds} seeds per setting; tabular Q-learning for "
         f"{config.episodes:,} episodes (α={config.alpha}, γ={config.gamma}, ε={config.epsilon}), "
-        f"greedy policy checked every {config.history_every} episodes; DQN for "
+        "greedy policy checked after every episode; DQN for "
         f"{dqn.total_timesteps:,} environment steps.",
         "",
         "Episodes until the greedy policy reaches the goal from every start (random start) "
         "or for every goal (random goal); a seed that never does is counted at the budget "
-        f"({config.episodes:,}), so its setting's numbers are lower bounds.",
+        f"({config.episodes:,} episodes, or the steps it took), so its setting's numbers are "
+        "lower bounds.",
         "",
         *tabular_lines,
         "",
-        _verdict(mean_ratio, iqm_ratio, goal_unsolved)
+        "The same in environment steps (the lecture's samples: every step of every episode "
+        "until then):",
+        "",
+        *step_lines,
+        "",
+        _verdict(mean_ratio, iqm_ratio, steps_ratio, goal_unsolved)
         + ". The lecture's answer is the same: with a random goal the table is "
         "indexed by (position, goal), a 4-number state, instead of the position alone.",
         "",
@@ -463,9 +472,11 @@ def _summary(metrics, config: QLearningConfig, dqn: DQNConfig, seeds: int, scale
     return {"numbers": numbers, "text": "\n".join(lines)}
 
 
-def _tabular_table(table, config: QLearningConfig) -> tuple[list[str], dict, dict]:
-    """The episodes-to-success table's lines, its numbers per setting, and each setting's
-    episodes to success with the unsolved seeds counted at the budget."""
+def _tabular_table(table, column: str) -> tuple[list[str], dict, dict]:
+    """The table of ``column`` (episodes or environment steps to success): its lines, its
+    numbers per setting, and each setting's values with an unsolved seed counted at what it
+    ran (all its episodes, or all its steps)."""
+    ran = {"episodes_to_success": "episodes", "env_steps_to_success": "env_steps"}[column]
     lines = [
         "| setting | solved seeds | mean [95% CI] | IQM [95% CI] | median |",
         "|---|---|---|---|---|",
@@ -473,9 +484,10 @@ def _tabular_table(table, config: QLearningConfig) -> tuple[list[str], dict, dic
     numbers: dict[str, Any] = {}
     censored: dict[str, np.ndarray] = {}
     for setting in SETTINGS:
-        values = table[table.setting == setting].episodes_to_success.to_numpy(np.float64)
+        part = table[table.setting == setting]
+        values = part[column].to_numpy(np.float64)
         solved = np.isfinite(values)
-        values = np.where(solved, values, config.episodes)
+        values = np.where(solved, values, part[ran].to_numpy(np.float64))
         censored[setting] = values
         s = stats.summarize(values)
         numbers[setting] = {**s, "solved_seeds": int(solved.sum())}
@@ -487,14 +499,15 @@ def _tabular_table(table, config: QLearningConfig) -> tuple[list[str], dict, dic
     return lines, numbers, censored
 
 
-def _verdict(mean_ratio: tuple, iqm_ratio: tuple, goal_unsolved: int) -> str:
+def _verdict(mean_ratio: tuple, iqm_ratio: tuple, steps_ratio: tuple, goal_unsolved: int) -> str:
     """Whether random goals needed more samples than random starts, from the ratio's interval."""
     if mean_ratio[1] > 1:
         verdict = (
             f"**Yes: random goals needed more samples than random starts**, "
             f"{mean_ratio[0]:.1f}× as many episodes on average (95% CI "
             f"{mean_ratio[1]:.1f}–{mean_ratio[2]:.1f}×; IQM ratio {iqm_ratio[0]:.1f}×, CI "
-            f"{iqm_ratio[1]:.1f}–{iqm_ratio[2]:.1f}×)"
+            f"{iqm_ratio[1]:.1f}–{iqm_ratio[2]:.1f}×) and {steps_ratio[0]:.1f}× as many "
+            f"environment steps (CI {_fmt(steps_ratio[1], 1)}–{_fmt(steps_ratio[2], 1)}×)"
         )
     elif mean_ratio[2] < 1:
         verdict = (
