@@ -23,6 +23,7 @@ import numpy as np
 import _common
 import jaxdqn
 from jaxdqn import DQNConfig
+from jaxdqn.stats import summarize
 
 REPORT_SCORES = (968, 927)  # the report's two test episodes, one seed
 THRESHOLD = 900
@@ -64,7 +65,8 @@ def main(argv: list[str] | None = None) -> int:
     eval_s = time.perf_counter() - start
 
     per_seed = returns.mean(axis=1)
-    q25, median, q75 = np.percentile(per_seed, [25, 50, 75])
+    spread = summarize(per_seed)
+    q25, median, q75 = spread["q25"], spread["median"], spread["q75"]
     above = float(np.mean(per_seed > THRESHOLD))
     steps = args.total_timesteps * args.seeds
     _print_scores(result, returns, args.episodes)
@@ -107,8 +109,11 @@ def main(argv: list[str] | None = None) -> int:
 
 def _print_scores(result, returns: np.ndarray, episodes: int) -> None:
     """Each seed's greedy score, then the spread over seeds beside the report's two."""
+    # The spread as the tank experiment's summary computes it (jaxdqn.stats.summarize), so
+    # that a median falling on a tie such as 982.65 is written the same way in both.
     per_seed = returns.mean(axis=1)
-    q25, median, q75 = np.percentile(per_seed, [25, 50, 75])
+    spread = summarize(per_seed)
+    q25, median, q75 = spread["q25"], spread["median"], spread["q75"]
     above = float(np.mean(per_seed > THRESHOLD))
     print(f"{'seed':>4}  {'mean':>7}  {'min':>6}  {'max':>6}  diverged")
     for i, seed in enumerate(result.seeds):
