@@ -79,3 +79,64 @@ def _percentile_interval(estimates: np.ndarray, level: float) -> tuple[float, fl
     tail = (1.0 - level) / 2.0
     low, high = np.quantile(estimates, [tail, 1.0 - tail])
     return float(low), float(high)
+
+
+def max_t(a: np.ndarray, b: np.ndarray, *, min_seeds: int = 2) -> np.ndarray:
+    """The largest over points of Welch's |t| between two sets of curves, ``a [..., Sa, P]``
+    and ``b [..., Sb, P]`` (nan: a seed has no value at that point): ``|mean a − mean b|``
+    over its standard error, at the points where each side has ``min_seeds`` values and the
+    error is positive. ``[...]``; -inf where no point qualifies."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+
+    def moments(x):
+        seen = np.isfinite(x)
+        count = seen.sum(axis=-2)
+        values = np.where(seen, x, 0.0)
+        with np.errstate(invalid="ignore", divide="ignore"):
+            mean = values.sum(axis=-2) / count
+            spread = np.where(seen, values - mean[..., None, :], 0.0)
+            var = (spread**2).sum(axis=-2) / (count - 1)
+        return count, mean, var
+
+    (na, ma, va), (nb, mb, vb) = moments(a), moments(b)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        error = np.sqrt(va / na + vb / nb)
+        t = np.abs(ma - mb) / error
+    valid = (na >= min_seeds) & (nb >= min_seeds) & (error > 0)
+    return np.where(valid, t, -np.inf).max(axis=-1)
+
+
+def curves_permutation_test(
+    a: np.ndarray, b: np.ndarray, *, permutations: int = 10_000, seed: int = 0
+) -> tuple[float, float]:
+    """Are two sets of learning curves, ``a [Sa, P]`` and ``b [Sb, P]`` (one row per seed, nan
+    where a seed has no value), draws of one distribution? ``(statistic, p_value)``.
+
+    The statistic is ``max_t``: the largest Welch |t| over the P points. Its null
+    distribution comes from scipy's ``permutation_test``: the seeds' whole curves are
+    reassigned between the two sets at random, ``permutations`` times, so the dependence of
+    the points through shared seeds is kept, and no correction for the P points is needed.
+    The p-value is scipy's, ``(1 + #{permuted ≥ observed}) / (1 + permutations)``. nan when no
+    point has two values on each side.
+    """
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    pooled = np.concatenate([a, b])
+    observed = float(max_t(a, b))
+    if not np.isfinite(observed):
+        return float("nan"), float("nan")
+
+    def statistic(x, y, axis):  # seed indices [..., Sa] and [..., Sb] -> [...]
+        rows = lambda i: pooled[np.moveaxis(i, axis, -1).astype(np.int64)]  # noqa: E731
+        return max_t(rows(x), rows(y))
+
+    result = scipy_stats.permutation_test(
+        (np.arange(len(a)), np.arange(len(a), len(pooled))),
+        statistic,
+        permutation_type="independent",
+        vectorized=True,
+        n_resamples=permutations,
+        alternative="greater",
+        batch=500,
+        rng=np.random.default_rng(seed),
+    )
+    return observed, float(result.pvalue)

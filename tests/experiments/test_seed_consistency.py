@@ -20,6 +20,7 @@ from jaxdqn.experiments.seed_consistency import (
     open_setting,
     solved_text,
 )
+from jaxdqn.stats import curves_permutation_test, max_t
 
 
 def test_episodes_to_solve_readings():
@@ -82,6 +83,27 @@ def test_curve_differences_see_a_shift_and_not_noise():
     assert np.isnan(curve_differences(a, a)[0]).all()
 
 
+def test_curves_permutation_test_holds_its_level_and_sees_a_shift():
+    rng = np.random.default_rng(0)
+    # Under the null (one distribution, points correlated through shared seeds), p < 0.05 in
+    # about 5% of experiments: 400 experiments put the rate within [2%, 8.5%] unless the test
+    # is off (binomial, 99.9%).
+    p_values = []
+    for trial in range(400):
+        seeds = rng.normal(0.0, 1.0, (20, 1)) + rng.normal(0.0, 0.5, (20, 6))
+        p_values.append(
+            curves_permutation_test(seeds[:8], seeds[8:], permutations=99, seed=trial)[1]
+        )
+    assert 0.02 <= np.mean(np.array(p_values) < 0.05) <= 0.085
+    a, b = rng.normal(0.0, 1.0, (16, 6)), rng.normal(0.0, 1.0, (40, 6))
+    b[:, 3] += 2.0  # one point shifted by two standard deviations
+    statistic, p = curves_permutation_test(a, b, permutations=999)
+    assert statistic == max_t(a, b) > 4 and p == 1 / 1000
+    a[:, 0] = np.nan  # a point one side never reached is left out, not a nan statistic
+    assert max_t(a, b) == statistic
+    assert np.isnan(curves_permutation_test(a[:, :1], b[:, :1])).all()
+
+
 def test_tiny_acrobot_both_ways_writes_every_file(tmp_path):
     out = tmp_path / "acrobot"
     run_experiment("acrobot-gym-vs-jax", out, seeds=2, scale="tiny", progress=False)
@@ -90,8 +112,10 @@ def test_tiny_acrobot_both_ways_writes_every_file(tmp_path):
             assert image.format == "PNG" and image.size[0] > 100
     frame = pd.read_csv(out / "per_seed.csv")
     assert sorted(frame.env.unique()) == sorted(["gymnasium", "jax", *VARIANTS])
-    for arm in ("jax", *VARIANTS):
-        assert list(frame[frame.env == arm].seed) == [0, 1]
+    # Every seed of every arm: Gymnasium 2 × 2, the port 5 × 2, each variant 2.
+    expected = {"gymnasium": 4, "jax": 10, **dict.fromkeys(VARIANTS, 2)}
+    for arm, count in expected.items():
+        assert list(frame[frame.env == arm].seed) == list(range(count)), arm
     assert (frame.episodes > 0).all() and frame.final_return.notna().all()
     # Same dynamics, different random streams: the seeds' runs are not copies of each other.
     assert not np.array_equal(
@@ -101,9 +125,10 @@ def test_tiny_acrobot_both_ways_writes_every_file(tmp_path):
     assert "## Finding" in summary
     for arm in ("jax", *VARIANTS):
         assert f"| {LABELS[arm]} |" in summary
-    # Disjoint seed sets of one environment: every pair of five port sets, and of two Gymnasium.
-    assert "| port against port (5 sets) | 10 |" in summary
-    assert "| Gymnasium against Gymnasium (2 sets) | 1 |" in summary
+    assert "The rule, fixed before the full run" in summary
+    assert (
+        "| Gymnasium (host-stepped) | 4 |" in summary and "| jaxdqn pure-JAX port | 10 |" in summary
+    )
 
 
 def test_open_setting_keeps_the_soft_update_at_every_learning_step():

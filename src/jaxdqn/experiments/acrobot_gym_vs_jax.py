@@ -11,9 +11,13 @@ with Gymnasium's threshold for Acrobot, −100).
 Two more arms of the port test what could part the curves (``VARIANTS``): the port in
 float64 (JAX's x64 mode, as Gymnasium integrates; x64 also makes JAX's random draws float64,
 so that arm's random streams differ from the float32 port's), and the port reset from the
-initial states Gymnasium draws for the same seed (``shared_resets``), one run per seed. And
-more disjoint seed sets of the port and of Gymnasium count how many step bins part two samples
-of one environment: the yardstick for how many should part two environments."""
+initial states Gymnasium draws for the same seed (``shared_resets``), one run per seed.
+
+The verdict is a rule fixed before the run (``agrees``): on every seed of both (Gymnasium
+``GYMNASIUM_SEED_SETS`` × ``seeds`` seeds, the port ``PORT_SEED_SETS`` × ``seeds``), the
+permutation test of the 40-bin learning curves (``stats.curves_permutation_test``, the
+largest Welch |t| over the bins) does not reject at ``ALPHA``, and the 95% interval of the
+final-score difference holds 0."""
 
 from __future__ import annotations
 
@@ -52,10 +56,14 @@ LABELS = {
     "jax_float64": "port in float64",
     "jax_gymnasium_resets": "port, Gymnasium's initial states",
 }
-#: More disjoint sets of seeds for the port and for Gymnasium: how many step bins part two
-#: samples of one environment tells how many to expect between the two environments.
-EXTRA_PORT_SETS = 4
-EXTRA_GYMNASIUM_SETS = 1
+#: Seeds of Gymnasium and of the port, as multiples of ``seeds`` (the variants run ``seeds``):
+#: Gymnasium is stepped on the host and costs most, the port is cheap.
+GYMNASIUM_SEED_SETS = 2
+PORT_SEED_SETS = 5
+#: The rule, fixed before the full run: the curves' permutation test at this level, with
+#: this many permutations.
+ALPHA = 0.05
+PERMUTATIONS = 10_000
 #: Rows of a seed's table of initial states per environment step of the budget: an Acrobot
 #: episode lasts more than 40 steps (a run that outgrows the table is refused, not clamped).
 STEPS_PER_TABLE_ROW = 40
@@ -79,38 +87,39 @@ def curve_differences(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def run(out: Outputs, seeds: int, scale: str, progress: bool) -> None:
-    """Train every arm on the same seeds, compare each port arm with Gymnasium, draw, summarize.
+    """Train every arm, compare each port arm with Gymnasium by the rule, draw, summarize.
 
-    Seeds ``0 .. seeds-1`` make every arm; ``EXTRA_PORT_SETS`` and ``EXTRA_GYMNASIUM_SETS``
-    more sets of as many seeds give the same-environment counts.
-    Writes ``per_seed.csv``; ``learning_curves.png`` (Gymnasium's and the port's curves with
-    their 95% intervals, and every port arm's difference from Gymnasium with its interval);
-    ``episodes_to_solve.png``; ``summary.md``.
+    Gymnasium trains seeds ``0 .. GYMNASIUM_SEED_SETS * seeds - 1``, the port seeds
+    ``0 .. PORT_SEED_SETS * seeds - 1`` and each variant ``0 .. seeds - 1``. Writes
+    ``per_seed.csv`` (every seed of every arm); ``learning_curves.png`` (Gymnasium's and the
+    port's curves with their 95% intervals, and every port arm's difference from Gymnasium
+    with its interval); ``episodes_to_solve.png``; ``summary.md``.
     """
     config = BUDGETS[scale].replace(exploration="linear")
+    counts = {"gymnasium": GYMNASIUM_SEED_SETS * seeds, "jax": PORT_SEED_SETS * seeds}
     results = {
-        arm: out.train_run(arm, lambda env=env: jaxdqn.train(config, env, seeds, progress=progress))
+        arm: out.train_run(
+            arm, lambda env=env, arm=arm: jaxdqn.train(config, env, counts[arm], progress=progress)
+        )
         for arm, env in ARMS.items()
     }
     results["jax_float64"] = out.train_run(
         "jax_float64", lambda: _train_x64(config, seeds, progress)
     )
     results["jax_gymnasium_resets"] = _train_from_gymnasium_states(out, config, seeds, progress)
-    same_env = _same_env_counts(out, config, seeds, progress, results)
     readings = {arm: _readings(result) for arm, result in results.items()}
     _write_per_seed(out, results, readings)
     grid = {arm: plots.returns_on_grid(r, num_points=GRID_POINTS) for arm, r in results.items()}
-    compared = {}
-    for arm in ("jax", *VARIANTS):
-        difference = curve_differences(grid["gymnasium"][1], grid[arm][1])
-        compared[arm] = (difference, _excludes_zero(difference), np.isfinite(difference[:, 1]))
-    _draw_learning_curves(out, grid, compared, seeds)
+    compared = {arm: _compare(grid["gymnasium"][1], grid[arm][1]) for arm in ("jax", *VARIANTS)}
+    _draw_learning_curves(out, grid, compared, counts)
     fig, axes = plots.figure(6.4, 3.6)
-    bars = {LABELS[arm]: readings[arm][:, 0] for arm in ("gymnasium", "jax")}
+    first = {arm: results[arm].seeds < seeds for arm in ("gymnasium", "jax")}
+    bars = {LABELS[arm]: readings[arm][first[arm], 0] for arm in ("gymnasium", "jax")}
     ylabel = f"episodes until the mean of {WINDOW} ≥ {SOLVED:g}"
-    plot_seed_bars(axes[0, 0], results["jax"].seeds, bars, ylabel=ylabel)
+    plot_seed_bars(axes[0, 0], results["jax"].seeds[first["jax"]], bars, ylabel=ylabel)
+    axes[0, 0].set_title(f"seeds 0–{seeds - 1}")
     out.save_figure(fig, "episodes_to_solve.png")
-    summary = _summary(config, scale, seeds, results, readings, compared, same_env)
+    summary = _summary(config, scale, results, readings, compared)
     out.write_text("summary.md", summary)
 
 
@@ -119,43 +128,17 @@ def _excludes_zero(difference: np.ndarray) -> np.ndarray:
     return np.isfinite(difference[:, 1]) & ((difference[:, 1] > 0) | (difference[:, 2] < 0))
 
 
-def _same_env_counts(out: Outputs, config, seeds: int, progress: bool, results: dict) -> dict:
-    """Step bins excluding 0 between disjoint seed sets: ``port`` and ``gymnasium`` (every
-    pair of sets of one kind), ``across`` (per Gymnasium set, against every port set) and
-    ``pooled`` (every Gymnasium seed against every port seed: bins, final-score difference)."""
-
-    def more(arm: str, sets: int):
-        extra = list(range(seeds, seeds * (1 + sets)))
-        return out.train_run(
-            f"{arm}_more_seeds",
-            lambda: jaxdqn.train(config, ARMS[arm], extra, progress=progress),
-        )
-
-    def split(runs: list) -> list[np.ndarray]:
-        curves = np.concatenate([plots.returns_on_grid(r, num_points=GRID_POINTS)[1] for r in runs])
-        return [curves[k : k + seeds] for k in range(0, len(curves), seeds)]
-
-    port_runs = [results["jax"], more("jax", EXTRA_PORT_SETS)]
-    gym_runs = [results["gymnasium"], more("gymnasium", EXTRA_GYMNASIUM_SETS)]
-    port, gym = split(port_runs), split(gym_runs)
-
-    def apart(a: np.ndarray, b: np.ndarray) -> int:
-        return int(_excludes_zero(curve_differences(a, b)).sum())
-
-    def pairs(sets: list) -> list[int]:
-        return [apart(a, b) for i, a in enumerate(sets) for b in sets[i + 1 :]]
-
-    def finals(runs: list) -> np.ndarray:
-        return np.concatenate([final_returns(r) for r in runs])
-
+def _compare(gymnasium: np.ndarray, port: np.ndarray) -> dict:
+    """One port arm's curves ``[S, P]`` against Gymnasium's: the per-bin difference with its
+    interval (for the figure), the bins it excludes 0 at, and the rule's permutation test."""
+    difference = curve_differences(gymnasium, port)
+    statistic, p_value = stats.curves_permutation_test(gymnasium, port, permutations=PERMUTATIONS)
     return {
-        "port": pairs(port),
-        "gymnasium": pairs(gym),
-        "across": [[apart(g, p) for p in port] for g in gym],
-        "pooled": (
-            apart(np.concatenate(gym), np.concatenate(port)),
-            mean_difference_ci(finals(gym_runs), finals(port_runs)),
-        ),
+        "difference": difference,
+        "excludes_zero": int(_excludes_zero(difference).sum()),
+        "bins": int(np.isfinite(difference[:, 1]).sum()),
+        "max_t": statistic,
+        "p_value": p_value,
     }
 
 
@@ -255,14 +238,15 @@ def _write_per_seed(out: Outputs, results: dict, readings: dict) -> None:
     out.write_csv("per_seed.csv", pd.concat(rows, ignore_index=True))
 
 
-def _draw_learning_curves(out: Outputs, grid: dict, compared: dict, seeds: int) -> None:
+def _draw_learning_curves(out: Outputs, grid: dict, compared: dict, counts: dict) -> None:
     """Every arm's mean learning curve, and each port arm's difference from Gymnasium."""
     fig, axes = plots.figure(6.0, 4.0, ncols=2)
     plot_step_curves(axes[0, 0], grid, LABELS, ylabel="episode return")
     axes[0, 0].set_title("mean over seeds, 95% bootstrap interval")
     steps = grid["jax"][0]
     ax = axes[0, 1]
-    for arm, (difference, _, _) in compared.items():
+    for arm, comparison in compared.items():
+        difference = comparison["difference"]
         color = f"C{list(grid).index(arm)}"  # the arm's colour in the left panel
         ax.plot(steps, difference[:, 0], color=color, label=f"Gymnasium − {LABELS[arm]}")
         ax.fill_between(steps, difference[:, 1], difference[:, 2], color=color, alpha=0.15)
@@ -272,132 +256,102 @@ def _draw_learning_curves(out: Outputs, grid: dict, compared: dict, seeds: int) 
     ax.set_title("difference, 95% bootstrap interval")
     ax.grid(alpha=0.3)
     ax.legend(fontsize=7)
-    fig.suptitle(f"Acrobot-v1 both ways, {seeds} seeds, same config")
+    fig.suptitle(
+        f"Acrobot-v1 both ways, same config: Gymnasium {counts['gymnasium']} seeds, "
+        f"the port {counts['jax']}"
+    )
     out.save_figure(fig, "learning_curves.png")
 
 
-def agrees(final_diff: tuple, count: int, limit: int) -> bool:
-    """Whether an arm agrees with Gymnasium: the final-score interval holds 0 and at most
-    ``limit`` step bins exclude 0."""
-    return final_diff[1] <= 0.0 <= final_diff[2] and count <= limit
+def agrees(final_diff: tuple, p_value: float) -> bool:
+    """The rule, fixed before the full run: an arm agrees with Gymnasium when the 95%
+    interval of the final-score difference holds 0 and the curves' permutation test does not
+    reject at ``ALPHA``."""
+    return bool(final_diff[1] <= 0.0 <= final_diff[2] and p_value >= ALPHA)
 
 
-def _counts(values: list[int]) -> str:
-    return ", ".join(str(v) for v in sorted(values)) + f" (median {np.median(values):g})"
-
-
-def _summary(config, scale, seeds, results, readings, compared, same_env) -> str:
+def _summary(config, scale, results, readings, compared) -> str:
     final = {arm: final_returns(r) for arm, r in results.items()}
-    total = int(compared["jax"][2].sum())
-    limit = max(same_env["port"] + same_env["gymnasium"])
-    lines = _score_table(config, scale, seeds, results, readings, final)
-    finding, verdicts = _finding_table(final, compared, total, limit)
-    lines += finding + _same_env_table(same_env, seeds, total)
-    lines += _verdict(same_env, seeds, total, limit, verdicts["jax"])
+    lines = _score_table(config, scale, results, readings, final)
+    finding, verdicts = _finding_table(final, compared)
+    lines += finding + _verdict(results, compared["jax"], verdicts["jax"])
     if scale == "tiny":
         lines += ["", "Tiny scale checks the pipeline; it is too short to learn anything."]
     return "\n".join(lines) + "\n"
 
 
-def _score_table(config, scale, seeds, results, readings, final) -> list[str]:
+def _score_table(config, scale, results, readings, final) -> list[str]:
     summaries = {arm: stats.summarize(v) for arm, v in final.items()}
     lines = [
         f"# Acrobot-v1 both ways: Gymnasium against the pure-JAX port ({scale} scale)",
         "",
         f"Config: `{config_changes(config)}`, ε-greedy; {config.total_timesteps:,} steps per "
-        f"seed; the same {seeds} seeds for every arm. The config is this project's "
+        "seed; seeds from 0 in every arm. The config is this project's "
         "(`acrobot.ZOO_LIKE`), and so is the experiment.",
         "",
-        f"| env | final score (last {FINAL_EPISODES} episodes), mean [95% CI] | IQM [95% CI] "
-        f"| solved (mean of {WINDOW} ≥ {SOLVED:g}) | episodes to solve, mean | wall time |",
-        "|---|---|---|---|---|---|",
+        f"| env | seeds | final score (last {FINAL_EPISODES} episodes), mean [95% CI] "
+        f"| IQM [95% CI] | solved (mean of {WINDOW} ≥ {SOLVED:g}) | episodes to solve, mean "
+        "| wall time |",
+        "|---|---|---|---|---|---|---|",
     ]
     for arm, result in results.items():
         solve = readings[arm][:, 0]
         solved = solve[np.isfinite(solve)]
         mean_solve = f"{solved.mean():.0f}" if solved.size else "—"
         lines.append(
-            f"| {LABELS[arm]} | {format_ci(summaries[arm])} | {format_ci(summaries[arm], 'iqm')} "
-            f"| {solved.size}/{seeds} | {mean_solve} | {result.wall_time:.0f} s |"
+            f"| {LABELS[arm]} | {result.num_seeds} | {format_ci(summaries[arm])} "
+            f"| {format_ci(summaries[arm], 'iqm')} | {solved.size}/{result.num_seeds} "
+            f"| {mean_solve} | {result.wall_time:.0f} s |"
         )
     return lines
 
 
-def _finding_table(final, compared, total, limit) -> tuple[list[str], dict[str, bool]]:
-    """Each arm against Gymnasium, and whether it agrees (the pre-stated rule)."""
+def _finding_table(final, compared) -> tuple[list[str], dict[str, bool]]:
+    """Each port arm against every Gymnasium seed, and whether it agrees by the rule."""
     lines = [
         "",
         "## Finding",
         "",
-        "| Gymnasium − | final score, mean [95% CI] | step bins whose 95% interval excludes 0 "
-        "| agrees |",
-        "|---|---|---|---|",
+        "| Gymnasium − | final score, mean [95% CI] | curves: largest Welch \\|t\\| over the "
+        "bins | permutation p | bins whose 95% interval excludes 0 | agrees |",
+        "|---|---|---|---|---|---|",
     ]
     verdicts = {}
-    for arm, (_, excludes_zero, _) in compared.items():
+    for arm, c in compared.items():
         diff = mean_difference_ci(final["gymnasium"], final[arm])
-        count = int(excludes_zero.sum())
-        verdicts[arm] = total >= 5 and agrees(diff, count, limit)
-        verdict = "–" if total < 5 else "yes" if verdicts[arm] else "no"
+        verdicts[arm] = np.isfinite(c["p_value"]) and agrees(diff, c["p_value"])
+        verdict = "–" if not np.isfinite(c["p_value"]) else "yes" if verdicts[arm] else "no"
         lines.append(
             f"| {LABELS[arm]} | {diff[0]:+.1f} [{diff[1]:+.1f}, {diff[2]:+.1f}] "
-            f"| {count} of {total} | {verdict} |"
+            f"| {c['max_t']:.2f} | {c['p_value']:.4f} | {c['excludes_zero']} of {c['bins']} "
+            f"| {verdict} |"
         )
     return lines, verdicts
 
 
-def _same_env_table(same_env, seeds, total) -> list[str]:
-    """How many bins part two samples of one environment: the yardstick."""
-    lines = [
-        "",
-        f"How many of the {total} bins part two samples of {seeds} disjoint seeds each (about "
-        f"{0.05 * total:.0f} would if the bins were independent, but they share seeds):",
-        "",
-        "| samples | pairs | bins excluding 0, each pair |",
-        "|---|---|---|",
-        f"| port against port ({1 + EXTRA_PORT_SETS} sets) | {len(same_env['port'])} "
-        f"| {_counts(same_env['port'])} |",
-        f"| Gymnasium against Gymnasium ({1 + EXTRA_GYMNASIUM_SETS} sets) "
-        f"| {len(same_env['gymnasium'])} | {_counts(same_env['gymnasium'])} |",
-    ]
-    for k, counts in enumerate(same_env["across"]):
-        first, last = k * seeds, (k + 1) * seeds - 1
-        lines.append(
-            f"| Gymnasium seeds {first}–{last} against each port set | {len(counts)} "
-            f"| {', '.join(str(c) for c in counts)} |"
+def _verdict(results, port: dict, port_agrees: bool) -> list[str]:
+    """The rule and the sentence the README quotes."""
+    gym_seeds, port_seeds = results["gymnasium"].num_seeds, results["jax"].num_seeds
+    rule = (
+        "The rule, fixed before the full run: an arm agrees with Gymnasium when the 95% "
+        "interval of the final-score difference holds 0 and a permutation test of the "
+        f"{GRID_POINTS}-bin learning curves does not reject at {ALPHA:g}. The test's statistic "
+        "is the largest Welch |t| over the bins; its null distribution comes from "
+        f"{PERMUTATIONS:,} random reassignments of the seeds' whole curves between the two "
+        "arms, so the bins' dependence through shared seeds is kept and no correction for "
+        "the bins is needed. The per-bin intervals are shown, not used."
+    )
+    if not np.isfinite(port["p_value"]):
+        verdict = "Too few step bins hold episodes of two or more seeds of both to compare."
+    elif port_agrees:
+        verdict = (
+            f"**The port agrees with Gymnasium** by this rule, on {gym_seeds} Gymnasium and "
+            f"{port_seeds} port seeds (permutation p = {port['p_value']:.3f})."
         )
-    return lines
-
-
-def _verdict(same_env, seeds, total, limit, port_agrees) -> list[str]:
-    """The pooled comparison and the sentence the README quotes."""
-    pooled_count, pooled_final = same_env["pooled"]
-    pooled_agrees = agrees(pooled_final, pooled_count, limit)
-    gym_seeds = seeds * (1 + EXTRA_GYMNASIUM_SETS)
-    port_seeds = seeds * (1 + EXTRA_PORT_SETS)
-    return [
-        "",
-        f"All {gym_seeds} Gymnasium seeds against all {port_seeds} port seeds: {pooled_count} "
-        f"of {total} bins exclude 0; final score {pooled_final[0]:+.1f} "
-        f"[{pooled_final[1]:+.1f}, {pooled_final[2]:+.1f}].",
-        "",
-        "An arm agrees with Gymnasium when its final-score interval holds 0 and it parts from "
-        f"Gymnasium on at most {limit} bins, the most that two samples of one environment did.",
-        "",
-        (
-            "Too few step bins hold episodes of two or more seeds of both to compare the curves."
-            if total < 5
-            else f"**The port agrees with Gymnasium** on all {gym_seeds} and {port_seeds} seeds"
-            + (
-                "."
-                if port_agrees
-                else f"; on seeds 0–{seeds - 1} alone it parts from Gymnasium on more bins "
-                "than two samples of one environment did (the table gives each Gymnasium seed "
-                "set against each port set)."
-            )
-            if pooled_agrees
-            else "**The port does not agree with Gymnasium**: over every seed it parts from "
-            "Gymnasium on more bins than two samples of one environment do; see "
-            "`learning_curves.png`."
-        ),
-    ]
+    else:
+        verdict = (
+            f"**The port does not agree with Gymnasium** by this rule, on {gym_seeds} "
+            f"Gymnasium and {port_seeds} port seeds (permutation p = {port['p_value']:.4f}); "
+            "see `learning_curves.png`."
+        )
+    return ["", rule, "", verdict]
