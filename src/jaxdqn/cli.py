@@ -354,13 +354,24 @@ def _train(args: argparse.Namespace) -> int:
         env = _resolve_env(args)
         out = Path(args.out)
         writer = args.process_id in (None, 0)  # process 0 writes; the others only read
-        if writer:
-            output = prepare_output(
-                out, overwrite=args.overwrite, resume=args.resume, finished="manifest.json"
+        # A Ctrl-C while the directory is set up waits until it is whole, so that the same
+        # command, run again, finds a directory it knows.
+        try:
+            with interrupts.held():
+                if writer:
+                    output = prepare_output(
+                        out, overwrite=args.overwrite, resume=args.resume, finished="manifest.json"
+                    )
+                else:
+                    work = staging_path(out) if args.overwrite else out
+                    output = RunOutput(out, work, resume=args.resume)
+        except KeyboardInterrupt:  # raised once the block finished: ``output`` is whole
+            output.release()
+            print(
+                "jaxdqn: interrupted before training began: run the same command again",
+                file=sys.stderr,
             )
-        else:
-            work = staging_path(out) if args.overwrite else out
-            output = RunOutput(out, work, resume=args.resume)
+            return 130
     except (ValueError, OutputError) as error:
         print(f"jaxdqn: {error}", file=sys.stderr)
         return 2
@@ -583,7 +594,11 @@ def main(argv: list[str] | None = None) -> int:
         return 130
     before = interrupts.received()
     with interrupts.command():
-        status = commands[args.command](args)
+        try:
+            status = commands[args.command](args)
+        except KeyboardInterrupt:  # outside a command's own handler: before or after its run
+            print("jaxdqn: interrupted", file=sys.stderr)
+            return 130
     if status == 0 and interrupts.received() > before:
         # A library caught the KeyboardInterrupt and the command went on to the end.
         print(

@@ -568,6 +568,31 @@ def test_d23_a_ctrl_c_a_library_swallowed_still_ends_with_status_130(
     assert "interrupted, yet the command finished" in capsys.readouterr().err
 
 
+def test_d23_a_ctrl_c_while_the_output_directory_is_made_waits_for_it_then_exits_130(
+    tmp_path, monkeypatch, capsys, terminal_sigint
+):
+    import signal
+
+    from jaxdqn import rundir
+
+    real = rundir.prepare_output
+
+    def interrupted(out, **kwargs):
+        os.kill(os.getpid(), signal.SIGINT)  # the directory does not exist yet
+        return real(out, **kwargs)
+
+    monkeypatch.setattr(rundir, "prepare_output", interrupted)
+    out = tmp_path / "run"
+    argv = ["train", "--env", "Tank-v0", "--total-timesteps", "100", "--out", str(out)]
+    assert main([*argv, "--quiet"]) == 130
+    err = capsys.readouterr().err
+    assert "jaxdqn: interrupted before training began" in err and "Traceback" not in err
+    # Nothing trained, the lock released: the same command finds a directory it can use.
+    assert out.is_dir() and not (out / "manifest.json").exists()
+    assert rundir.lock_holder(out) is None
+    real(out, overwrite=False, resume=False, finished="manifest.json").release()
+
+
 def test_d23_a_ctrl_c_during_a_checkpoint_is_raised_once_it_is_written(
     tmp_path, monkeypatch, terminal_sigint
 ):
