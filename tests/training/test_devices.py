@@ -10,6 +10,8 @@ from pathlib import Path
 
 import numpy as np
 
+from xla_flags import suite_flags
+
 SCRIPT = r"""
 import json, sys
 import jax, numpy as np
@@ -33,7 +35,7 @@ print("RESULT" + json.dumps(out))
 
 
 def test_sharded_seeds_are_bit_identical_across_device_counts():
-    env = {**os.environ, "XLA_FLAGS": "--xla_force_host_platform_device_count=4"}
+    env = {**os.environ, "XLA_FLAGS": suite_flags("--xla_force_host_platform_device_count=4")}
     env.pop("JAXDQN_CPU_DEVICES", None)
     tests_dir = str(Path(__file__).parents[1])  # the shared helpers (mdps.py)
     proc = subprocess.run(

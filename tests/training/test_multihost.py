@@ -10,6 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+from xla_flags import suite_flags
+
 WORKER = r"""
 import json, sys
 import jaxdqn  # fixes the CPU device count (JAXDQN_CPU_DEVICES) before JAX starts
@@ -46,7 +48,7 @@ def _free_port() -> int:
 
 def _launch(num_processes: int, out: Path, devices_per_process: int) -> None:
     env = {**os.environ, "JAXDQN_CPU_DEVICES": str(devices_per_process)}
-    env.pop("XLA_FLAGS", None)
+    env["XLA_FLAGS"] = suite_flags()  # jaxdqn sets the device count from JAXDQN_CPU_DEVICES
     port = str(_free_port())
     tests_dir = str(Path(__file__).parents[1])  # the shared helpers (mdps.py)
     procs = [
