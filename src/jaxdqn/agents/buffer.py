@@ -5,6 +5,8 @@ and sampled at the same cost whatever its capacity (``ReplayBuffer`` gives the l
 
 from __future__ import annotations
 
+import math
+
 import jax
 import jax.numpy as jnp
 from flax import struct
@@ -13,20 +15,26 @@ from flax import struct
 @struct.dataclass
 class ReplayBuffer:
     """One seed's buffer (the trainer vmaps it over seeds), ``R`` rows of ``E`` environment
-    copies.
+    copies, stored flat: entry ``r * E + e`` is row ``r`` of copy ``e``.
 
-    - ``obs [R, E, *obs_shape]``: row ``r`` holds the observation in which the action of
-      transition ``r`` was taken. The next observation of transition ``r`` is row ``r + 1`` —
-      stored once, as the next transition's observation.
-    - ``action, reward, terminated, truncated [R, E]``.
+    - ``obs [R·E, D]`` (``D`` the observation's size, ``obs_shape`` its shape): row ``r``
+      holds the observation in which the action of transition ``r`` was taken. The next
+      observation of transition ``r`` is row ``r + 1`` — stored once, as the next
+      transition's observation.
+    - ``action, reward, terminated, truncated [R·E]``.
     - On a truncation (time limit) the next row holds the *reset* observation of the new
       episode, not the one the episode ended in, yet the target must bootstrap from the
       latter. Those final observations go into a small second ring
-      ``final_obs [F, E, *obs_shape]`` (``final_slot [R, E]`` points into it). Truncations are
+      ``final_obs [F·E, D]`` (``final_slot [R·E]`` points into it). Truncations are
       at least ``T`` steps apart (``T`` = the time limit), so ``F = (R - 1) // T + 2`` slots
       always hold every live one: the buffer costs ``(1 + 1/T)`` observations per transition
       instead of two.
     - Termination needs no next observation: its target does not bootstrap.
+
+    Flat, because XLA copies a whole buffer that has a dimension of size 1 (one environment
+    copy, a one-channel image) when a device's program takes its seed group out of the
+    state's leading group axis: a second copy of every buffer beside the state (measured by
+    XLA's memory analysis of a MinAtar chunk: 618 MiB of temporaries beside 624 MiB of state).
 
     Writes of the ring rows use the trainer's unbatched step counter as the index (a
     ``dynamic_update_slice``, not a scatter); only the final-observation ring has per-copy
@@ -38,14 +46,23 @@ class ReplayBuffer:
     ``benchmarks/buffer_throughput.py`` (docs/benchmarks.md, *Replay buffer and PRNG*).
     """
 
-    obs: jax.Array  # [R, E, *obs_shape]
-    action: jax.Array  # [R, E] int32
-    reward: jax.Array  # [R, E] float32
-    terminated: jax.Array  # [R, E] bool
-    truncated: jax.Array  # [R, E] bool
-    final_slot: jax.Array  # [R, E] int32
-    final_obs: jax.Array  # [F, E, *obs_shape]
+    obs: jax.Array  # [R·E, D]
+    action: jax.Array  # [R·E] int32
+    reward: jax.Array  # [R·E] float32
+    terminated: jax.Array  # [R·E] bool
+    truncated: jax.Array  # [R·E] bool
+    final_slot: jax.Array  # [R·E] int32
+    final_obs: jax.Array  # [F·E, D]
     final_ptr: jax.Array  # [E] int32: the slot the next truncation writes
+    obs_shape: tuple[int, ...] = struct.field(pytree_node=False, default=())
+
+    @property
+    def copies(self) -> int:
+        return self.final_ptr.shape[-1]
+
+    @property
+    def rows(self) -> int:
+        return self.action.shape[-1] // self.copies
 
 
 @struct.dataclass
@@ -71,17 +88,20 @@ def final_slots(rows: int, time_limit: int | None) -> int:
 
 def init(first_obs: jax.Array, rows: int, slots: int) -> ReplayBuffer:
     """An empty buffer whose row 0 holds ``first_obs [E, *obs_shape]``."""
-    num_envs = first_obs.shape[0]
-    obs = jnp.zeros((rows, *first_obs.shape), first_obs.dtype).at[0].set(first_obs)
+    num_envs, obs_shape = first_obs.shape[0], tuple(first_obs.shape[1:])
+    size = math.prod(obs_shape)
+    first = first_obs.reshape(num_envs, size)
+    obs = jnp.zeros((rows * num_envs, size), first.dtype).at[:num_envs].set(first)
     return ReplayBuffer(
         obs=obs,
-        action=jnp.zeros((rows, num_envs), jnp.int32),
-        reward=jnp.zeros((rows, num_envs), jnp.float32),
-        terminated=jnp.zeros((rows, num_envs), bool),
-        truncated=jnp.zeros((rows, num_envs), bool),
-        final_slot=jnp.zeros((rows, num_envs), jnp.int32),
-        final_obs=jnp.zeros((slots, *first_obs.shape), first_obs.dtype),
+        action=jnp.zeros((rows * num_envs,), jnp.int32),
+        reward=jnp.zeros((rows * num_envs,), jnp.float32),
+        terminated=jnp.zeros((rows * num_envs,), bool),
+        truncated=jnp.zeros((rows * num_envs,), bool),
+        final_slot=jnp.zeros((rows * num_envs,), jnp.int32),
+        final_obs=jnp.zeros((slots * num_envs, size), first.dtype),
         final_ptr=jnp.zeros((num_envs,), jnp.int32),
+        obs_shape=obs_shape,
     )
 
 
@@ -100,16 +120,17 @@ def add(
     ``next_obs`` is the observation the next action is taken in (after an automatic reset);
     ``final_obs`` the one the step reached (before the reset).
     """
-    rows = buffer.obs.shape[0]
-    slots = buffer.final_obs.shape[0]
+    rows, copies = buffer.rows, buffer.copies
+    slots = buffer.final_obs.shape[0] // copies
     row = step % rows
     truncated = jnp.logical_and(truncated, ~terminated)
-    copies = jnp.arange(final_obs.shape[0])
+    each = jnp.arange(copies)
 
-    def put(array, value, at):
-        return jax.lax.dynamic_update_index_in_dim(array, value.astype(array.dtype), at, 0)
+    def put(array, value, at):  # the E copies' values into row ``at``
+        value = value.reshape((copies, *array.shape[1:])).astype(array.dtype)
+        return jax.lax.dynamic_update_slice_in_dim(array, value, at * copies, 0)
 
-    return ReplayBuffer(
+    return buffer.replace(
         obs=put(buffer.obs, next_obs, (step + 1) % rows),
         action=put(buffer.action, action, row),
         reward=put(buffer.reward, reward, row),
@@ -117,7 +138,9 @@ def add(
         truncated=put(buffer.truncated, truncated, row),
         final_slot=put(buffer.final_slot, buffer.final_ptr, row),
         # Always written: until a truncation advances the pointer the slot is scratch.
-        final_obs=buffer.final_obs.at[buffer.final_ptr, copies].set(final_obs),
+        final_obs=buffer.final_obs.at[buffer.final_ptr * copies + each].set(
+            final_obs.reshape(copies, -1).astype(buffer.final_obs.dtype)
+        ),
         final_ptr=(buffer.final_ptr + truncated.astype(jnp.int32)) % slots,
     )
 
@@ -132,12 +155,13 @@ def _gather(
     buffer: ReplayBuffer, start: jax.Array, copy: jax.Array, n_steps: int, gamma: jax.Array
 ) -> Batch:
     """The n-step transitions starting at rows ``start [B]`` of copies ``copy [B]``."""
-    rows = buffer.obs.shape[0]
+    rows, copies = buffer.rows, buffer.copies
     offsets = jnp.arange(n_steps)
     idx = (start[:, None] + offsets) % rows  # [B, n]
-    reward = buffer.reward[idx, copy[:, None]]
-    terminated = buffer.terminated[idx, copy[:, None]]
-    truncated = buffer.truncated[idx, copy[:, None]]
+    at = idx * copies + copy[:, None]  # [B, n] entries
+    reward = buffer.reward[at]
+    terminated = buffer.terminated[at]
+    truncated = buffer.truncated[at]
     done = jnp.logical_or(terminated, truncated)
     # Step j counts while no earlier step of the n ended the episode.
     alive = jnp.concatenate(
@@ -150,12 +174,15 @@ def _gather(
     end_truncated = truncated[pick, last]
     discount = jnp.where(end_terminated, 0.0, gamma ** (last + 1).astype(jnp.float32))
     end_row = idx[pick, last]
-    following = buffer.obs[(end_row + 1) % rows, copy]
-    final = buffer.final_obs[buffer.final_slot[end_row, copy], copy]
+    shape = (start.shape[0], *buffer.obs_shape)
+    following = buffer.obs[((end_row + 1) % rows) * copies + copy].reshape(shape)
+    final_slot = buffer.final_slot[end_row * copies + copy]
+    final = buffer.final_obs[final_slot * copies + copy].reshape(shape)
     mask = end_truncated.reshape((-1,) + (1,) * (following.ndim - 1))
+    first = (start % rows) * copies + copy
     return Batch(
-        obs=buffer.obs[start % rows, copy],
-        action=buffer.action[start % rows, copy],
+        obs=buffer.obs[first].reshape(shape),
+        action=buffer.action[first],
         returns=returns,
         discount=discount,
         next_obs=jnp.where(mask, final, following),
@@ -171,8 +198,7 @@ def sample(
     gamma: jax.Array,
 ) -> Batch:
     """``batch_size`` transitions drawn uniformly (with replacement) from the live ones."""
-    rows = buffer.obs.shape[0]
-    num_envs = buffer.obs.shape[1]
+    rows, num_envs = buffer.rows, buffer.copies
     oldest = jnp.maximum(0, step + 2 - rows)
     count = jnp.maximum(1, num_sampleable(step, rows, n_steps))
     key_row, key_copy = jax.random.split(key)
@@ -183,7 +209,7 @@ def sample(
 
 def latest(buffer: ReplayBuffer, step: jax.Array, n_steps: int, gamma: jax.Array) -> Batch:
     """Every live transition, oldest first: the batch when experience replay is off."""
-    rows, num_envs = buffer.obs.shape[:2]
+    rows, num_envs = buffer.rows, buffer.copies
     usable = rows - n_steps
     oldest = jnp.maximum(0, step + 2 - rows)
     start = jnp.repeat(oldest + jnp.arange(usable), num_envs)

@@ -29,10 +29,32 @@ from jaxdqn.results import TrainResult
 from jaxdqn.trainer import greedy_returns, init_seed, iteration
 
 
+def map_groups(fn: Callable, block: Any) -> tuple[Any, Any]:
+    """``fn(group) -> (group, out)`` over the leading (groups) axis of ``block``, one group
+    after another, each written back into ``block`` in place; returns ``(block, outs)`` with
+    the outs stacked. ``lax.map`` would stack the new groups in a second buffer: a copy of
+    every replay buffer in the program's temporaries (XLA's memory analysis of a MinAtar
+    chunk: 618 MiB of temporaries beside a 624 MiB state, against one group's here, and
+    none for one group per device)."""
+    count = jax.tree.leaves(block)[0].shape[0]
+    if count == 1:
+        group, out = fn(jax.tree.map(lambda x: x[0], block))
+        return jax.tree.map(lambda x: x[None], (group, out))
+
+    def body(block, i):
+        group, out = fn(jax.tree.map(lambda x: jax.lax.dynamic_index_in_dim(x, i, 0, False), block))
+        block = jax.tree.map(
+            lambda x, g: jax.lax.dynamic_update_index_in_dim(x, g, i, 0), block, group
+        )
+        return block, out
+
+    return jax.lax.scan(body, block, jnp.arange(count))
+
+
 def device_chunk(step: Callable, length: int) -> Callable:
     """``(block [groups, G, ...], t0) -> (block, logs [groups, L, G, ...])``: ``length`` steps
-    of ``step(seed_state, t) -> (seed_state, log)``, vmapped within a group, ``lax.map``-ped
-    over one device's groups."""
+    of ``step(seed_state, t) -> (seed_state, log)``, vmapped within a group, over one
+    device's groups one after another (``map_groups``)."""
 
     def run_group(group_state, t0):
         def body(carry, _):
@@ -43,7 +65,7 @@ def device_chunk(step: Callable, length: int) -> Callable:
         (_, group_state), logs = jax.lax.scan(body, (t0, group_state), None, length=length)
         return group_state, logs
 
-    return lambda block, t0: jax.lax.map(lambda g: run_group(g, t0), block)
+    return lambda block, t0: map_groups(lambda g: run_group(g, t0), block)
 
 
 # --------------------------------------------------------------------------------------------
