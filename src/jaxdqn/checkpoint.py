@@ -172,8 +172,23 @@ def restore(
         np.asarray(restored[f"leaf_{i:05d}"]) if np.prod(x.shape) else np.zeros(x.shape, x.dtype)
         for i, x in enumerate(leaves)
     ]
+    _check_layout(target, reference, arrays)
     state = jax.tree.unflatten(treedef, arrays)
     return state, int(latest["step"]), history
+
+
+def _check_layout(target: Path, reference: Any, arrays: list[np.ndarray]) -> None:
+    """Refuse saved arrays whose shape or dtype is not the state's, naming the first."""
+    for (path, x), array in zip(
+        jax.tree_util.tree_flatten_with_path(reference)[0], arrays, strict=True
+    ):
+        if array.shape != tuple(x.shape) or array.dtype != x.dtype:
+            raise ValueError(
+                f"{target}: the checkpoint's state{jax.tree_util.keystr(path)} is "
+                f"{array.dtype}{list(array.shape)}, the run's is {x.dtype}{list(x.shape)}: "
+                "a checkpoint of another jaxdqn version's state layout; resume it with the "
+                "version that wrote it, or start the run afresh"
+            )
 
 
 def _validate_latest(path: Path, latest: Any, max_step: int) -> None:

@@ -128,6 +128,25 @@ def test_a_tampered_latest_json_is_refused(tmp_path, latest, message):
         ckpt.restore(tmp_path, None, "Tank-v0", [0], None, max_step=100)
 
 
+def test_a_checkpoint_of_another_state_layout_is_refused_naming_the_array(tmp_path):
+    """A checkpoint whose arrays have other shapes than the run's state (one written by a
+    jaxdqn with another buffer layout, say) is a ValueError naming the array, not a
+    failure later in the run."""
+    import jax
+
+    from jaxdqn import DQNConfig
+
+    config = DQNConfig(total_timesteps=100)
+    state = {"buffer": {"obs": np.zeros((4, 1, 3), np.float32)}, "step": np.ones(2, np.int32)}
+    ckpt.save(tmp_path, state, 5, {}, config, "Tank-v0", np.array([0]))
+    now = {"buffer": {"obs": jax.ShapeDtypeStruct((4, 3), np.float32)}, "step": state["step"]}
+    with pytest.raises(ValueError, match=r"state\['buffer'\]\['obs'\] is float32\[4, 1, 3\]"):
+        ckpt.restore(tmp_path, config, "Tank-v0", np.array([0]), now, max_step=100)
+    same = jax.tree.map(lambda x: jax.ShapeDtypeStruct(x.shape, x.dtype), state)
+    restored, step, _ = ckpt.restore(tmp_path, config, "Tank-v0", np.array([0]), same, 100)
+    assert step == 5 and restored["buffer"]["obs"].shape == (4, 1, 3)
+
+
 def test_checkpoint_remove_keeps_files_it_did_not_write(tmp_path):
     (tmp_path / "step_000000000001").mkdir()
     (tmp_path / "latest.json").write_text("{}")
