@@ -175,3 +175,22 @@ def test_bad_environment_variables_are_named_and_help_still_works(variable, tmp_
     assert refused.returncode == 2
     assert variable in refused.stderr and ENV_CASES[variable] in refused.stderr
     assert not (tmp_path / "never").exists()
+
+
+def test_a_checkpointed_run_counts_the_checkpoints_host_copies(monkeypatch):
+    """A run that fits alone but not with a checkpoint's host copies is refused, naming
+    checkpoint_dir, before anything is allocated."""
+    from jaxdqn.drivers import common
+    from jaxdqn.learner import make_plan
+
+    config = jaxdqn.DQNConfig(total_timesteps=50_000, buffer_size=50_000, seed_group_size=2)
+    environment, env_params = jaxdqn.make("Tank-v0")
+    plan = make_plan(config, environment, env_params)
+    state = 4 * common.seed_state_bytes(plan, env_params)[0]
+    device = jax.devices()[0]
+    # Room for the state (and its batches) twice over, not for three more copies of it.
+    monkeypatch.setattr(common, "available_memory", lambda d: (int(2.5 * state), "free RAM"))
+    common.check_memory(plan, 4, env_params, device, 1, 2)
+    with pytest.raises(MemoryError, match="checkpoint_dir") as caught:
+        common.check_memory(plan, 4, env_params, device, 1, 2, checkpoints=True)
+    assert "3 host copies while a checkpoint is written" in str(caught.value)

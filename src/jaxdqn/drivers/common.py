@@ -378,6 +378,12 @@ def check_padding(num_seeds: int, group: int, bytes_per_seed: int, device: jax.D
         )
 
 
+#: Host copies of the device state alive while a checkpoint is written: the copy that the
+#: next chunk, already running, cannot overwrite, and orbax's own while it writes (peak RSS
+#: 1.9 times the arrays saved: 305 MiB of float32 arrays with orbax-checkpoint 0.12.13).
+CHECKPOINT_COPIES = 3
+
+
 def check_memory(
     plan: Plan,
     num_seeds: int,
@@ -385,18 +391,36 @@ def check_memory(
     device: jax.Device,
     num_places: int = 1,
     multiple: int = 1,
+    *,
+    group_copies: int = 0,
+    checkpoints: bool = False,
 ) -> None:
     """Refuse a run whose device state would not fit, naming the setting to lower; called
     before anything is allocated, padding included.
 
     ``multiple``: the seeds are padded to a multiple of it (whole seed groups on every
     device). ``num_places``: how many devices with their own memory share the seeds (CPU
-    devices share the host's memory: 1)."""
+    devices share the host's memory: 1). ``group_copies``: copies of one seed group that
+    the programs hold at once beside the state in each place (a device running several
+    groups copies the one it trains). ``checkpoints``: the run writes checkpoints, whose
+    host copies (``CHECKPOINT_COPIES``) count against the host's memory."""
     per_seed, buffer = seed_state_bytes(plan, env_params)
     padded = padded_count(num_seeds, multiple)
     group = min(plan.config.seed_group_size, padded)
-    needed = per_seed * padded / num_places + batch_bytes(plan) * group
+    needed = per_seed * padded / num_places + (batch_bytes(plan) + group_copies * per_seed) * group
+    host = CHECKPOINT_COPIES * per_seed * padded if checkpoints else 0
+    if device.platform == "cpu":
+        needed, host = needed + host, 0
     available, what = available_memory(device)
+    if host:
+        host_available, host_what = available_memory(jax.devices("cpu")[0])
+        if host_available is not None and host * 1.25 > host_available:
+            raise MemoryError(
+                f"this run's checkpoints need about {host / 2**30:.2f} GiB of host memory "
+                f"(host copies of {padded:,} seeds × {per_seed / 2**20:.1f} MiB while one is "
+                f"written) but {host_available / 2**30:.2f} GiB is available ({host_what}): "
+                "lower buffer_size or the number of seeds, or run without checkpoint_dir"
+            )
     if available is None or needed * 1.25 <= available:
         return
     seeds = f"{num_seeds} seeds" + (
@@ -404,10 +428,14 @@ def check_memory(
         if padded != num_seeds
         else ""
     )
+    copies = (
+        f", {CHECKPOINT_COPIES} host copies while a checkpoint is written" if checkpoints else ""
+    )
     raise MemoryError(
         f"this run needs about {needed / 2**30:.2f} GiB per device ({seeds} × "
         f"{per_seed / 2**20:.1f} MiB, of which the replay buffer is {buffer / 2**20:.1f} MiB "
-        f"per seed, plus batches of {plan.batch_size}) but {available / 2**30:.2f} GiB is "
-        f"available ({what}): lower buffer_size, batch_size, seed_group_size, the number of "
-        "seeds or num_envs"
+        f"per seed, plus batches of {plan.batch_size}{copies}) but "
+        f"{available / 2**30:.2f} GiB is available ({what}): lower buffer_size, batch_size, "
+        "seed_group_size, the number of seeds or num_envs"
+        + (", or run without checkpoint_dir" if checkpoints else "")
     )

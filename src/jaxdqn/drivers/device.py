@@ -22,7 +22,14 @@ from jax.sharding import PartitionSpec as P
 from jaxdqn.agents.dqn import Hyper
 from jaxdqn.config import DQNConfig
 from jaxdqn.devices import on_each_device
-from jaxdqn.drivers.common import History, check_memory, hyper_rows, pad_index, say_padding
+from jaxdqn.drivers.common import (
+    History,
+    check_memory,
+    hyper_rows,
+    pad_index,
+    padded_count,
+    say_padding,
+)
 from jaxdqn.learner import STREAM_EVAL, Plan, SeedState, StepLog, make_plan, seed_key
 from jaxdqn.options import RunOptions
 from jaxdqn.results import TrainResult
@@ -253,7 +260,19 @@ class DeviceDriver:
         device = self.mesh.devices.flat[0]
         places = 1 if device.platform == "cpu" else self.mesh.devices.size
         multiple = group * self.mesh.devices.size
-        check_memory(self.plan, num_seeds, env_params, device, places, multiple)
+        # A device running more than one group copies the one it trains (map_groups).
+        several = padded_count(num_seeds, multiple) > multiple
+        copies = (1 if places > 1 else self.mesh.devices.size) if several else 0
+        check_memory(
+            self.plan,
+            num_seeds,
+            env_params,
+            device,
+            places,
+            multiple,
+            group_copies=copies,
+            checkpoints=options.checkpoint_dir is not None,
+        )
         index = pad_index(num_seeds, multiple)
         say_padding(
             num_seeds, len(index), f"groups of {group} × {self.mesh.devices.size} device(s)"
