@@ -188,9 +188,9 @@ def test_a_checkpointed_run_counts_the_checkpoints_host_copies(monkeypatch):
     plan = make_plan(config, environment, env_params)
     state = 4 * common.seed_state_bytes(plan, env_params)[0]
     device = jax.devices()[0]
-    # Room for the state (and its batches) twice over, not for three more copies of it.
+    # Room for the state (and its batches) twice over, not for 2.1 more copies of it.
     monkeypatch.setattr(common, "available_memory", lambda d: (int(2.5 * state), "free RAM"))
     common.check_memory(plan, 4, env_params, device, 1, 2)
     with pytest.raises(MemoryError, match="checkpoint_dir") as caught:
         common.check_memory(plan, 4, env_params, device, 1, 2, checkpoints=True)
-    assert "3 host copies while a checkpoint is written" in str(caught.value)
+    assert "2.1 times the state while a checkpoint is written" in str(caught.value)

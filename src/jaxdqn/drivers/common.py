@@ -267,13 +267,24 @@ def available_memory(device: jax.Device) -> tuple[int | None, str]:
         if not limit:
             return None, ""
         return int(limit - stats.get("bytes_in_use", 0)), f"{device.platform} memory"
-    limits: list[tuple[int, str]] = []
-    try:
-        limits.append((os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"), "free RAM"))
-    except (ValueError, OSError):
-        pass
-    limits += _process_limits()
+    limits = _available_ram() + _process_limits()
     return min(limits) if limits else (None, "")
+
+
+def _available_ram() -> list[tuple[int, str]]:
+    """Linux's estimate of the memory a process can take without swapping (``MemAvailable``:
+    the free pages and the page cache it can drop), else the free pages alone."""
+    try:
+        with open("/proc/meminfo") as handle:
+            for line in handle:
+                if line.startswith("MemAvailable:"):
+                    return [(int(line.split()[1]) * 1024, "available RAM")]
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return [(os.sysconf("SC_AVPHYS_PAGES") * os.sysconf("SC_PAGE_SIZE"), "free RAM")]
+    except (ValueError, OSError):
+        return []
 
 
 def _process_limits() -> list[tuple[int, str]]:
@@ -378,10 +389,11 @@ def check_padding(num_seeds: int, group: int, bytes_per_seed: int, device: jax.D
         )
 
 
-#: Host copies of the device state alive while a checkpoint is written: the copy that the
-#: next chunk, already running, cannot overwrite, and orbax's own while it writes (peak RSS
-#: 1.9 times the arrays saved: 305 MiB of float32 arrays with orbax-checkpoint 0.12.13).
-CHECKPOINT_COPIES = 3
+#: Host memory a checkpoint takes while it is written, in copies of the device state: the
+#: host copy that the next chunk, already running, cannot overwrite, and orbax's own buffers
+#: while it writes. Measured: the peak RSS of 8 MinAtar seeds (1.25 GiB of state, 2 devices)
+#: rose by 2.07 times the state with a checkpoint after every chunk (orbax-checkpoint 0.12.13).
+CHECKPOINT_COPIES = 2.1
 
 
 def check_memory(
@@ -417,8 +429,8 @@ def check_memory(
         if host_available is not None and host * 1.25 > host_available:
             raise MemoryError(
                 f"this run's checkpoints need about {host / 2**30:.2f} GiB of host memory "
-                f"(host copies of {padded:,} seeds × {per_seed / 2**20:.1f} MiB while one is "
-                f"written) but {host_available / 2**30:.2f} GiB is available ({host_what}): "
+                f"({CHECKPOINT_COPIES:g} times {padded:,} seeds × {per_seed / 2**20:.1f} MiB while "
+                f"one is written) but {host_available / 2**30:.2f} GiB is available ({host_what}): "
                 "lower buffer_size or the number of seeds, or run without checkpoint_dir"
             )
     if available is None or needed * 1.25 <= available:
@@ -429,7 +441,9 @@ def check_memory(
         else ""
     )
     copies = (
-        f", {CHECKPOINT_COPIES} host copies while a checkpoint is written" if checkpoints else ""
+        f", plus {CHECKPOINT_COPIES:g} times the state while a checkpoint is written"
+        if checkpoints
+        else ""
     )
     raise MemoryError(
         f"this run needs about {needed / 2**30:.2f} GiB per device ({seeds} × "
