@@ -67,14 +67,15 @@ def log_steps(history: History, config: DQNConfig) -> np.ndarray:
 class Progress:
     """A progress line on stderr: steps, env-steps/s over all seeds, recent return, ETA.
 
-    The first line says the run is compiling; rate and ETA are measured from the end of the
-    first chunk on, so compilation does not count in them."""
+    The first line says the run is compiling; rate and ETA are those of the latest chunk, so
+    that neither the compilation nor a pause of the process (a suspended job, say) counts
+    in them beyond the chunk it fell in."""
 
     def __init__(self, total_steps: int, num_seeds: int, enabled: bool, start_step: int = 0):
         self.total = total_steps
         self.num_seeds = num_seeds
         self.enabled = enabled
-        self.baseline: tuple[float, int] | None = None
+        self.last: tuple[float, int] | None = None  # when the latest chunk ended, and its step
         self.start_step = start_step
 
     def compiling(self) -> None:
@@ -84,9 +85,8 @@ class Progress:
         if not self.enabled:
             return
         now = time.perf_counter()
-        if self.baseline is None:
-            self.baseline = (now, step)
-        elapsed, done = now - self.baseline[0], step - self.baseline[1]
+        elapsed, done = (now - self.last[0], step - self.last[1]) if self.last else (0.0, 0)
+        self.last = (now, step)
         rate = done / elapsed if elapsed > 0 and done > 0 else float("nan")
         eta = (self.total - step) / rate if rate > 0 else float("nan")
         eta_text = time.strftime("%H:%M:%S", time.gmtime(eta)) if math.isfinite(eta) else "--"
