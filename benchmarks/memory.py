@@ -28,16 +28,15 @@ import time
 from pathlib import Path
 
 import jax
-import jax.numpy as jnp
+import numpy as np
 
 import _common
 import jaxdqn
 from jaxdqn import presets
-from jaxdqn.agents.dqn import Hyper
 from jaxdqn.drivers.common import CHECKPOINT_COPIES, seed_state_bytes
-from jaxdqn.drivers.device import device_chunk
+from jaxdqn.drivers.device import DeviceDriver
 from jaxdqn.learner import make_plan
-from jaxdqn.trainer import init_seed, iteration
+from jaxdqn.options import RunOptions
 
 GAME = "gymnax:Breakout-MinAtar"
 
@@ -86,24 +85,11 @@ def chunk_temporaries(group: int, groups: int, frames: int) -> dict:
     """XLA's memory analysis of one device's chunk program over ``groups`` groups."""
     cfg = config(frames, group)
     env, params = environment()
-    plan = make_plan(cfg, env, params)
-    shape = (groups, group)
-    hyper = jax.tree.map(lambda x: jnp.broadcast_to(x, shape), Hyper.from_config(cfg))
-    per_seed_env = jax.tree.map(
-        lambda x: jnp.broadcast_to(jnp.asarray(x), (*shape, *jnp.shape(x))), params
-    )
-    block = jax.eval_shape(
-        lambda s, h, e: jax.vmap(jax.vmap(lambda *a: init_seed(plan, *a)))(s, h, e),
-        jnp.zeros(shape, jnp.int32),
-        hyper,
-        per_seed_env,
-    )
-    chunk = device_chunk(lambda s, t: iteration(plan, s, t), 100)
-    compiled = (
-        jax.jit(chunk, donate_argnums=0).lower(block, jax.ShapeDtypeStruct((), jnp.int32)).compile()
-    )
-    analysis = compiled.memory_analysis()
-    state = groups * group * seed_state_bytes(plan, params)[0]
+    options = RunOptions(devices=jax.devices()[:1], progress=False)
+    seeds = np.arange(groups * group)
+    driver = DeviceDriver(cfg, GAME, env, params, seeds, None, options)
+    analysis = driver.runner.chunk_memory(*driver.grouped_args, 100)
+    state = seeds.size * seed_state_bytes(driver.plan, params)[0]
     return {
         "groups": groups,
         "state_mib": state / 2**20,

@@ -145,38 +145,19 @@ def test_a_devices_chunk_keeps_no_copy_of_the_replay_buffers():
     One environment copy gives the buffers a dimension of size 1, which made XLA copy
     every buffer when the group was taken out of the block."""
     import jaxdqn
-    from jaxdqn.agents.dqn import Hyper
     from jaxdqn.drivers.common import seed_state_bytes
-    from jaxdqn.drivers.device import device_chunk
-    from jaxdqn.learner import make_plan
-    from jaxdqn.trainer import init_seed, iteration
+    from jaxdqn.drivers.device import DeviceDriver
+    from jaxdqn.options import RunOptions
 
     config = jaxdqn.DQNConfig(
         total_timesteps=50_000, buffer_size=50_000, net_arch=(16,), seed_group_size=2
     )
     environment, env_params = jaxdqn.make("CartPole-v1")
-    plan = make_plan(config, environment, env_params)
-    group_bytes = 2 * seed_state_bytes(plan, env_params)[0]
-    chunk = device_chunk(lambda s, t: iteration(plan, s, t), 10)
-    for groups, most in ((1, 0.1), (2, 1.1)):
-        shape = (groups, 2)
-        hyper = jax.tree.map(
-            lambda x, shape=shape: jnp.broadcast_to(x, shape), Hyper.from_config(config)
+    options = RunOptions(devices=jax.devices()[:1], progress=False)
+    for seeds, most in ((2, 0.1), (4, 1.1)):
+        driver = DeviceDriver(
+            config, "CartPole-v1", environment, env_params, np.arange(seeds), None, options
         )
-        params = jax.tree.map(
-            lambda x, shape=shape: jnp.broadcast_to(jnp.asarray(x), (*shape, *jnp.shape(x))),
-            env_params,
-        )
-        block = jax.eval_shape(
-            lambda s, h, e: jax.vmap(jax.vmap(lambda *a: init_seed(plan, *a)))(s, h, e),
-            jnp.zeros(shape, jnp.int32),
-            hyper,
-            params,
-        )
-        compiled = (
-            jax.jit(chunk, donate_argnums=0)
-            .lower(block, jax.ShapeDtypeStruct((), jnp.int32))
-            .compile()
-        )
-        temp = compiled.memory_analysis().temp_size_in_bytes
-        assert temp <= most * group_bytes, (groups, temp, group_bytes)
+        group_bytes = 2 * seed_state_bytes(driver.plan, env_params)[0]
+        analysis = driver.runner.chunk_memory(*driver.grouped_args, 10)
+        assert analysis.temp_size_in_bytes <= most * group_bytes, (seeds, analysis, group_bytes)

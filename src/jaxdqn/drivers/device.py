@@ -144,15 +144,39 @@ class DeviceRunner:
         blocks = self.local_blocks(self.put((seeds, hyper, env_params)))
         return self.global_array(on_each_device(self._init, [tuple(b) for b in blocks]))
 
-    def abstract_state(self, seeds: np.ndarray, hyper: Hyper, env_params: Any) -> Any:
-        """Shapes and dtypes of the global state ``init`` would make."""
+    def block_shapes(self, seeds: np.ndarray, hyper: Hyper, env_params: Any) -> Any:
+        """Shapes and dtypes of one device's block of the state ``init`` would make."""
         per_device = len(seeds) // self.mesh.devices.size
         cut = jax.tree.map(lambda x: np.asarray(x)[:per_device], (seeds, hyper, env_params))
-        shapes = jax.eval_shape(self._init, *cut)
+        return jax.eval_shape(self._init, *cut)
+
+    def abstract_state(self, seeds: np.ndarray, hyper: Hyper, env_params: Any) -> Any:
+        """Shapes and dtypes of the global state ``init`` would make."""
         scale = self.mesh.devices.size
         return jax.tree.map(
-            lambda x: jax.ShapeDtypeStruct((x.shape[0] * scale, *x.shape[1:]), x.dtype), shapes
+            lambda x: jax.ShapeDtypeStruct((x.shape[0] * scale, *x.shape[1:]), x.dtype),
+            self.block_shapes(seeds, hyper, env_params),
         )
+
+    def chunk_program(self, length: int) -> Callable:
+        """The jitted program of ``length`` steps that each device runs on its block of
+        groups: ``(block, t0) -> (block, logs, block.diverged)``, the block donated."""
+        if length not in self._chunks:
+            chunk = device_chunk(lambda s, t: iteration(self.plan, s, t), length)
+
+            def run_groups(block, t):
+                block, logs = chunk(block, t)
+                return block, logs, block.diverged
+
+            self._chunks[length] = jax.jit(run_groups, donate_argnums=0)
+        return self._chunks[length]
+
+    def chunk_memory(self, seeds: np.ndarray, hyper: Hyper, env_params: Any, length: int):
+        """XLA's memory analysis of one device's chunk program, compiled from shapes alone
+        (``Compiled.memory_analysis()``: its arguments, outputs, aliases and temporaries)."""
+        block = self.block_shapes(seeds, hyper, env_params)
+        step = jax.ShapeDtypeStruct((), jnp.int32)
+        return self.chunk_program(length).lower(block, step).compile().memory_analysis()
 
     def run_chunk(
         self, state: SeedState, t0: int, length: int
@@ -162,15 +186,7 @@ class DeviceRunner:
         Returns at once (JAX dispatches asynchronously): the new state, the chunk's logs and
         a copy of ``state.diverged`` that the next chunk's donation leaves readable.
         """
-        if length not in self._chunks:
-            chunk = device_chunk(lambda s, t: iteration(self.plan, s, t), length)
-
-            def run_groups(block, t):
-                block, logs = chunk(block, t)
-                return block, logs, block.diverged
-
-            self._chunks[length] = jax.jit(run_groups, donate_argnums=0)
-        fn = self._chunks[length]
+        fn = self.chunk_program(length)
         blocks = self.local_blocks(state)
         outs = on_each_device(
             fn,
