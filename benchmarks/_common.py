@@ -92,6 +92,39 @@ def cpu_seconds() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
+def thread_cpu_seconds() -> dict[int, tuple[str, float]]:
+    """Each thread of this process, by id: its name and CPU seconds so far (Linux's
+    ``/proc/self/task``; empty elsewhere)."""
+    tick = os.sysconf("SC_CLK_TCK")
+    threads = {}
+    try:
+        ids = os.listdir("/proc/self/task")
+    except OSError:
+        return threads
+    for tid in ids:
+        try:
+            text = Path(f"/proc/self/task/{tid}/stat").read_text()
+        except OSError:
+            continue  # the thread has ended
+        name = text[text.index("(") + 1 : text.rindex(")")]
+        fields = text[text.rindex(")") + 2 :].split()  # from the state, stat's third field
+        threads[int(tid)] = (name, (int(fields[11]) + int(fields[12])) / tick)
+    return threads
+
+
+def busy_threads(
+    before: dict[int, tuple[str, float]], after: dict[int, tuple[str, float]], seconds: float
+) -> tuple[tuple[str, float], ...]:
+    """The threads that used at least 5% of a core between two ``thread_cpu_seconds``, as
+    (name, cores), busiest first."""
+    busy = []
+    for tid, (name, cpu) in after.items():
+        cores = (cpu - before.get(tid, (name, 0.0))[1]) / seconds if seconds > 0 else 0.0
+        if cores >= 0.05:
+            busy.append((name, cores))
+    return tuple(sorted(busy, key=lambda item: -item[1]))
+
+
 def peak_rss_mib() -> float:
     """Peak resident memory of this process so far (Linux reports KiB)."""
     return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
@@ -125,6 +158,8 @@ class TimedTrain:
     timed_steps: int  # environment steps after the first chunk, summed over the seeds
     timed_s: float
     timed_cpu_s: float
+    #: (thread name, cores) of the threads busy in the timed part (``busy_threads``).
+    threads: tuple[tuple[str, float], ...] = ()
 
     @property
     def steps_per_s(self) -> float:
@@ -156,18 +191,17 @@ def timed_train(config: Any, env: Any, seeds: int) -> TimedTrain:
     """``jaxdqn.train(config, env, seeds)`` in chunks of a twentieth of the run (at least
     ``learning_starts``), with the wall and CPU time at the end of every chunk."""
     chunk = max(config.learning_starts, config.total_timesteps // 20)
-    marks: list[tuple[int, float, float]] = []
+    marks: list[tuple[int, float, float, dict]] = []
+
+    def mark(step: int) -> None:
+        marks.append((step, time.perf_counter(), cpu_seconds(), thread_cpu_seconds()))
+
     start = time.perf_counter()
     result = jaxdqn.train(
-        config,
-        env,
-        seeds=seeds,
-        progress=False,
-        chunk_steps=chunk,
-        callback=lambda step: marks.append((step, time.perf_counter(), cpu_seconds())),
+        config, env, seeds=seeds, progress=False, chunk_steps=chunk, callback=mark
     )
     total = time.perf_counter() - start
-    (step0, time0, cpu0), (step1, time1, cpu1) = marks[0], marks[-1]
+    (step0, time0, cpu0, threads0), (step1, time1, cpu1, threads1) = marks[0], marks[-1]
     num_groups = -(-seeds // result.config.seed_group_size)  # as the run chose it
     return TimedTrain(
         result=result,
@@ -177,4 +211,5 @@ def timed_train(config: Any, env: Any, seeds: int) -> TimedTrain:
         timed_steps=(step1 - step0) * seeds,
         timed_s=time1 - time0,
         timed_cpu_s=cpu1 - cpu0,
+        threads=busy_threads(threads0, threads1, time1 - time0),
     )

@@ -318,11 +318,14 @@ def jaxdqn_side(args: argparse.Namespace, config: jaxdqn.DQNConfig) -> list[dict
     for seeds in args.seeds:
         run = _common.timed_train(config, args.env, seeds)
         row = {"seeds": seeds, **run.row_fields(), "cpu_percent": run.cpu_percent}
+        row["threads"] = [{"name": name, "cores": cores} for name, cores in run.threads]
         print(
             f"{seeds:>5} {run.devices:>7} {run.steps_per_s:>11,.0f} {run.steps_per_cpu_s:>9,.0f} "
             f"{run.cpu_percent:>5.0f} {run.first_chunk_s:>13.1f} {run.total_s:>7.1f}",
             flush=True,
         )
+        busy = ", ".join(f"{name} {100 * cores:.0f}%" for name, cores in run.threads)
+        print(f"{'':>5} threads busy after the first chunk (% of a core): {busy or 'n/a'}")
         rows.append(row)
         del run
     print(f"{_common.load_now()}\n")
