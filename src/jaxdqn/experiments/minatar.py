@@ -284,7 +284,7 @@ def verdict(game: str, mean: float, frames: int) -> str:
 
 def _summary(game, scale, config, result, frames, curves, final) -> str:
     seeds, total = result.num_seeds, config.total_timesteps
-    mean = float(np.nanmean(final))
+    mean = float(np.nanmean(np.asarray(final, np.float64)))  # as spread() averages
     differences = "\n".join(
         f"- {d.format(frames=total, seeds=seeds)}" for d in PROTOCOL_DIFFERENCES
     )
