@@ -48,6 +48,14 @@ def test_spread_gives_no_interval_under_five_values():
     assert "[" in minatar.spread(np.arange(6.0))
 
 
+def test_the_verdict_judges_the_mean_the_table_prints():
+    # Freeway's eight finals: their float32 mean is 18.114999..., their float64 mean 18.115.
+    finals = np.array([1.48, 10.81, 21.04, 32.61, 0.1, 19.94, 30.63, 28.31], np.float32)
+    assert f"{float(np.nanmean(finals)):.2f}" == "18.11"
+    assert minatar.spread(finals).startswith("18.12 ± ")
+    assert minatar.verdict("freeway", minatar.final_mean(finals), 500_000).startswith("18.12 ")
+
+
 def test_game_is_refused_for_other_experiments_and_checked(tmp_path):
     with pytest.raises(ValueError, match="experiment 'tank' takes no game"):
         run_experiment("tank", tmp_path / "t", scale="tiny", game="breakout")

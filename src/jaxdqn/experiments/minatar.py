@@ -259,13 +259,19 @@ def greedy_episode_frames(result, game: str, row: int, max_frames: int = 1_000) 
 # --------------------------------------------------------------------------------------------
 
 
+def final_mean(values: np.ndarray) -> float:
+    """The mean over seeds that ``spread`` prints and ``verdict`` judges, in float64 (a
+    float32 mean can round the other way: 18.115 printed as 18.11 beside 18.12)."""
+    return float(np.nanmean(np.asarray(values, np.float64)))
+
+
 def spread(values: np.ndarray) -> str:
     """``mean ± std [95% bootstrap interval]`` over seeds; under 5 values, the values."""
     values = np.asarray(values, np.float64)
     if values.size < 5:
         return "values " + ", ".join(f"{v:.2f}" for v in values) + " (no interval under 5)"
     low, high = stats.bootstrap_mean_ci(values)
-    return f"{values.mean():.2f} ± {values.std(ddof=1):.2f} [{low:.2f}, {high:.2f}]"
+    return f"{final_mean(values):.2f} ± {values.std(ddof=1):.2f} [{low:.2f}, {high:.2f}]"
 
 
 def verdict(game: str, mean: float, frames: int) -> str:
@@ -284,7 +290,7 @@ def verdict(game: str, mean: float, frames: int) -> str:
 
 def _summary(game, scale, config, result, frames, curves, final) -> str:
     seeds, total = result.num_seeds, config.total_timesteps
-    mean = float(np.nanmean(np.asarray(final, np.float64)))  # as spread() averages
+    mean = final_mean(final)
     differences = "\n".join(
         f"- {d.format(frames=total, seeds=seeds)}" for d in PROTOCOL_DIFFERENCES
     )
@@ -347,7 +353,7 @@ def overview(directory: str | Path) -> str:
         paper = float(paper_at(game, np.array([frames]))[0])
         rows.append(
             f"| {GAMES[game]} | {final.size} × {frames:,} | {spread(final)} | "
-            f"{paper:g} ± {READING_ERROR[game]:g} | {verdict(game, float(np.mean(final)), frames)} |"
+            f"{paper:g} ± {READING_ERROR[game]:g} | {verdict(game, final_mean(final), frames)} |"
         )
     text = "\n".join(
         [
