@@ -49,8 +49,9 @@ def test_committed_without_outputs(path):
     assert "widgets" not in notebook.metadata, f"{path.name}: widget state in the metadata"
 
 
-# Slow: each notebook reruns, in a kernel, an experiment that test_experiments.py and
-# test_seed_consistency.py already run end to end; `pytest -m slow` (CI runs it) runs them.
+# Slow: each notebook reruns, in a kernel, an experiment that another file here already runs
+# end to end (test_experiment_*.py, test_seed_consistency.py); `pytest -m slow` (CI runs it)
+# runs them.
 @pytest.mark.slow
 @pytest.mark.parametrize("path", NOTEBOOKS, ids=lambda p: p.stem)
 def test_runs_at_tiny_scale(path, tmp_path, monkeypatch):
