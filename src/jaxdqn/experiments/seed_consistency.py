@@ -66,7 +66,7 @@ _BASE = DQNConfig(
 )
 #: ``full``: 600k steps per seed, this project's budget: the report counts episodes, not steps
 #: (solved after 683 and on average 729), and an episode lasts at most 1000 steps, so 600k
-#: steps hold about a thousand episodes (891–1,331 per seed in docs/experiments.md's full
+#: steps hold about a thousand episodes (896–1,172 per seed in docs/experiments.md's full
 #: run). A seed that has not solved by the end is counted as unsolved, never at the budget.
 BUDGETS: dict[str, DQNConfig] = {
     "full": _BASE,
