@@ -96,3 +96,12 @@ def check_finished_sub_runs_are_kept(name: str, out: Path) -> None:
     assert all((out / "runs" / run / "manifest.json").exists() for run in runs)
     if name in SUB_RUNS:
         assert len(runs) == SUB_RUNS[name]
+
+
+def check_promised_files(name: str, out: Path) -> None:
+    """Every check above, in one test per experiment: its figures, per_seed.csv, summary and
+    cached sub-runs."""
+    check_figures_open(name, out)
+    check_per_seed_csv(name, out)
+    check_summary_has_table_and_finding(out)
+    check_finished_sub_runs_are_kept(name, out)
