@@ -83,3 +83,23 @@ def test_a_linked_latest_json_inside_a_checkpoint_is_a_foreign_entry(tmp_path):
     (out / "checkpoint" / "latest.json").symlink_to(other / "checkpoint" / "latest.json")
     with pytest.raises(OutputError, match=r"checkpoint/latest\.json"):
         prepare_output(out, overwrite=False, resume=True, finished="manifest.json")
+
+
+def test_resume_continues_a_checkpoint_per_named_call(tmp_path):
+    """An interrupted ``minatar-sweep`` checkpoints into ``checkpoint/alphas9_10_11_12_13/``
+    (named for its call); its --resume was refused as holding a file jaxdqn did not write."""
+    out = tmp_path / "exp"
+    write_owned(out, "experiment.json", json.dumps({"experiment": "minatar-sweep"}).encode())
+    record(out, ["checkpoint/"])
+    call = out / "checkpoint" / "alphas9_10_11_12_13"
+    (call / "step_000000250000").mkdir(parents=True)
+    (call / "latest.json").write_text("{}")
+    output = prepare_output(
+        out, overwrite=False, resume=True, finished="summary.md", kind="experiment"
+    )
+    assert output.resume
+    output.release()
+    (call / "mine.txt").write_text("notes")
+    (out / "checkpoint" / "other").mkdir()
+    with pytest.raises(OutputError, match=r"checkpoint/alphas9_10_11_12_13/mine\.txt"):
+        prepare_output(out, overwrite=False, resume=True, finished="summary.md", kind="experiment")

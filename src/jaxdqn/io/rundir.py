@@ -117,13 +117,30 @@ def _foreign_in_subtree(folder: Path, prefix: str) -> list[str]:
     inside one is not deleted with it."""
     if owned_paths(folder):
         return foreign_entries(folder)
-    if prefix.rstrip("/").rsplit("/", 1)[-1] == "checkpoint":
-        return sorted(
-            n
-            for n in os.listdir(folder)
-            if not _CHECKPOINT_ENTRY.fullmatch(n) or os.path.islink(folder / n)
-        )
+    parts = prefix.rstrip("/").split("/")
+    if parts[-1] == "checkpoint":
+        return _foreign_in_checkpoint(folder, named_calls=True)
+    if parts[-2:-1] == ["checkpoints"]:  # one experiment's arm: checkpoints/<arm>/
+        return _foreign_in_checkpoint(folder, named_calls=False)
     return []
+
+
+def _foreign_in_checkpoint(folder: Path, named_calls: bool) -> list[str]:
+    """Entries of a checkpoint folder outside orbax's layout. With ``named_calls``, a folder
+    in it that holds a checkpoint of its own (``checkpoint/<call>/latest.json``: one per
+    ``jaxdqn.sweep`` call an experiment makes) is checked by the same layout."""
+    left = []
+    for name in sorted(os.listdir(folder)):
+        path = folder / name
+        if os.path.islink(path):
+            left.append(name)
+        elif _CHECKPOINT_ENTRY.fullmatch(name):
+            continue
+        elif named_calls and path.is_dir() and (path / "latest.json").is_file():
+            left += [f"{name}/{n}" for n in _foreign_in_checkpoint(path, named_calls=False)]
+        else:
+            left.append(name)
+    return left
 
 
 def remove_owned(directory: Path) -> list[str]:
