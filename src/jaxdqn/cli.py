@@ -18,7 +18,7 @@ import sys
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
-from jaxdqn import interrupts
+from jaxdqn import interrupts, presets
 from jaxdqn.config import DQNConfig
 
 if TYPE_CHECKING:
@@ -97,9 +97,8 @@ def build_parser() -> argparse.ArgumentParser:
         "--preset",
         default=None,
         metavar="NAME",
-        help="start from a preset (jaxdqn.presets): cleanrl, minatar, revisiting_rainbow, "
-        "revisiting_dqn:<game>, dopamine_minatar_dqn, dopamine_minatar_rainbow, "
-        "dopamine_full_rainbow; --config and the options below change it",
+        help=f"start from a preset (jaxdqn.presets): {', '.join(presets.names())}; --config "
+        "and the options below change it",
     )
     train.add_argument(
         "--config",
@@ -372,8 +371,6 @@ def _resolve_config(args: argparse.Namespace) -> DQNConfig:
     }
     base = DQNConfig()
     if args.preset is not None:
-        from jaxdqn import presets
-
         try:
             base = presets.by_name(args.preset)
         except ValueError as error:

@@ -8,9 +8,8 @@ import jax.numpy as jnp
 import numpy as np
 from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
-from jaxdqn.dqn.agent import STREAM_STEP
+import jaxdqn
 from jaxdqn.envs.acrobot import Acrobot, AcrobotState
-from jaxdqn.envs.from_gymnasium import reset_seed
 from jaxdqn.experiments.shared_resets import (
     AcrobotFromStates,
     StatesParams,
@@ -24,7 +23,7 @@ def test_the_table_is_the_stream_a_host_run_resets_from():
     venv = SyncVectorEnv(
         [lambda: gymnasium.make("Acrobot-v1")], autoreset_mode=AutoresetMode.SAME_STEP
     )
-    venv.reset(seed=[reset_seed(seed, STREAM_STEP, 0)])
+    venv.reset(seed=[jaxdqn.gymnasium_reset_seed(seed, 0)])
     seen = [np.array(venv.envs[0].unwrapped.state)]
     rng = np.random.default_rng(0)
     while len(seen) < episodes:

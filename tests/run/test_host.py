@@ -224,6 +224,14 @@ def test_lunar_lander_sub_envs_are_seeded_by_seed_and_copy():
     assert not np.array_equal(obs_a[0], obs_a[1])
 
 
+@pytest.mark.parametrize(
+    ("args", "field"), [((-1,), "seed"), ((0, -2), "env_index"), ((1.5,), "seed")]
+)
+def test_gymnasium_reset_seed_names_a_bad_argument(args, field):
+    with pytest.raises(ValueError, match=f"^{field} must be an int"):
+        jaxdqn.gymnasium_reset_seed(*args)
+
+
 #: Every Rainbow component on (prioritized replay, C51, noisy nets, dueling, double, n-step).
 RAINBOW_FIELDS = {
     "prioritized_replay": True,

@@ -26,8 +26,6 @@ from jaxdqn.experiments.outputs import Outputs
 from jaxdqn.experiments.rollout import (
     config_changes,
     format_ci,
-    greedy_policy,
-    make_evaluator,
     mean_difference_ci,
     plot_seed_curves,
     plot_step_curves,
@@ -274,12 +272,9 @@ def _train_methods(out: Outputs, base: DQNConfig, seeds: int, progress: bool, pr
 
 
 def _greedy_returns(results: dict) -> dict[str, np.ndarray]:
-    """``jaxdqn.evaluate``'s measure, ``{method: [S]}``: the mean greedy return over
-    ``EVAL_EPISODES`` episodes, which compares the learned Q-functions alone."""
-    # Both arms share the network, so one compilation.
-    env = jaxdqn.make(ENV_ID)
-    evaluate = make_evaluator(*env, greedy_policy(results["boltzmann"], env), EVAL_EPISODES)
-    return {m: evaluate(r).mean(axis=1) for m, r in results.items()}
+    """``{method: [S]}``: each seed's mean greedy return over ``EVAL_EPISODES`` episodes
+    (``jaxdqn.evaluate``'s draw), which compares the learned Q-functions alone."""
+    return {m: jaxdqn.evaluate(r, episodes=EVAL_EPISODES).mean(axis=1) for m, r in results.items()}
 
 
 def _per_seed(name: str, results: dict, final: dict, greedy: dict, mass: dict) -> pd.DataFrame:

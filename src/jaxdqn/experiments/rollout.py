@@ -151,36 +151,6 @@ def rollout_returns(
     return np.asarray(run(keys), np.float64)
 
 
-def make_evaluator(
-    env: Any, env_params: Any, policy: Policy, episodes: int
-) -> Callable[[TrainResult], np.ndarray]:
-    """``evaluate(result) -> [S, episodes]``: returns of ``policy`` with every seed's final
-    parameters, episodes run to the time limit.
-
-    ``jaxdqn.evaluate``'s measure (its episodes are drawn from other keys: each seed's
-    evaluation here starts from ``fold_in(key(seed), 2**30 + 1)``), compiled once for every
-    result of the same network, so an experiment that evaluates many cells pays one
-    compilation, not one per cell.
-    """
-    num_steps = int(np.max(np.asarray(env_params.max_steps_in_episode)))
-
-    @jax.jit
-    def run(params, seeds):
-        def one_seed(p, seed):
-            keys = jax.random.split(jax.random.fold_in(jax.random.key(seed), 2**30 + 1), episodes)
-            return jax.vmap(
-                lambda key: _episode_return(env, env_params, policy, p, key, num_steps)
-            )(keys)
-
-        return jax.vmap(one_seed)(params, seeds)
-
-    def evaluate(result: TrainResult) -> np.ndarray:
-        params = jax.tree.map(jnp.asarray, result.params)
-        return np.asarray(run(params, jnp.asarray(result.seeds, jnp.int32)), np.float64)
-
-    return evaluate
-
-
 def make_renderer(env: Any, env_params: Any) -> Callable[[Episode, int], np.ndarray]:
     """``frames(episode, every)``: uint8 ``[F, H, W, 3]`` of every ``every``-th state of the
     episode and its last (one compilation per number of frames)."""

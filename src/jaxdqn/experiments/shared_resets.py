@@ -1,6 +1,6 @@
 """The pure-JAX Acrobot reset from the initial states Gymnasium draws for the same seed.
 
-The host trainer seeds each Gymnasium sub-env once, with ``reset_seed(seed, STREAM_STEP, j)``,
+The host trainer seeds each Gymnasium sub-env once, with ``jaxdqn.gymnasium_reset_seed(seed, j)``,
 and every later reset continues that env's NumPy generator (Acrobot's step draws nothing
 while ``torque_noise_max`` is 0). ``gymnasium_initial_states`` replays that stream;
 ``AcrobotFromStates`` starts its episodes from such a table in order. With both, the only
@@ -18,9 +18,8 @@ import jax.numpy as jnp
 import numpy as np
 from flax import struct
 
-from jaxdqn.dqn.agent import STREAM_STEP
+import jaxdqn
 from jaxdqn.envs.acrobot import Acrobot, AcrobotParams, AcrobotState
-from jaxdqn.envs.from_gymnasium import reset_seed
 
 
 def gymnasium_initial_states(seed: int, episodes: int, env_index: int = 0) -> np.ndarray:
@@ -29,7 +28,7 @@ def gymnasium_initial_states(seed: int, episodes: int, env_index: int = 0) -> np
     host run of ``seed``."""
     env = gymnasium.make("Acrobot-v1").unwrapped
     states = np.empty((episodes, 4), np.float32)
-    env.reset(seed=reset_seed(seed, STREAM_STEP, env_index))
+    env.reset(seed=jaxdqn.gymnasium_reset_seed(seed, env_index))
     for episode in range(episodes):
         if episode:
             env.reset()

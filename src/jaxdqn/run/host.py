@@ -40,9 +40,19 @@ from jaxdqn.envs import record as env_record
 from jaxdqn.envs.core import truncated_only
 from jaxdqn.envs.from_gymnasium import HostEnv, final_observations, reset_seed
 from jaxdqn.envs.resolve import ResolvedEnv
+from jaxdqn.inputs import check_count
 from jaxdqn.io.results import TrainResult
 from jaxdqn.options import RunOptions
 from jaxdqn.run import common, loop, memory
+
+
+def gymnasium_reset_seed(seed: int, env_index: int = 0) -> int:
+    """The seed a host-driver run of ``seed`` gives Gymnasium sub-env ``env_index`` at its
+    first reset; each later reset continues that env's generator. With it, a host run's
+    episodes can be replayed outside the run."""
+    check_count("seed", seed, minimum=0, allow_none=False)
+    check_count("env_index", env_index, minimum=0, allow_none=False)
+    return reset_seed(seed, STREAM_STEP, env_index)
 
 
 def pack_transition(step: Transition) -> np.ndarray:
@@ -352,7 +362,7 @@ class HostRun:
         """Reset every sub-env, initialise the learners, pick the first actions."""
         num_envs = self.config.num_envs
         self.venv = self.host_env.vector(len(self.seeds) * num_envs)
-        seeds = [reset_seed(s, STREAM_STEP, j) for s in self.seeds for j in range(num_envs)]
+        seeds = [gymnasium_reset_seed(s, j) for s in self.seeds for j in range(num_envs)]
         obs, _ = self.venv.reset(seed=seeds)
         hyper = Hyper(**{k: v[self.index] for k, v in self.hyper_values.items()})
         self.blocks = self.learners.init(
