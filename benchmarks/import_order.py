@@ -12,8 +12,9 @@ environment steps per second after the first chunk.
   order alone changes nothing.
 - ``configure, gymnax``: ``jaxdqn.configure()`` before ``import gymnax``: the fix.
 
-It also times ``import jaxdqn`` alone (``python -X importtime`` lists what it loads) and a
-first small ``train`` after import with a warm cache.
+It also times ``import jaxdqn`` alone (``python -X importtime`` lists what it loads), a
+first small ``train`` after import with a warm cache, and a second ``train`` of the same
+config on other seeds in the same process (which reuses the first one's compiled programs).
 
     python benchmarks/import_order.py
     python benchmarks/import_order.py --seeds 16 --steps 20000 --json order.json
@@ -57,10 +58,12 @@ import json, time
 t0 = time.perf_counter()
 import jaxdqn
 t1 = time.perf_counter()
-jaxdqn.train(jaxdqn.DQNConfig(total_timesteps=2000, learning_starts=500, net_arch=(32,)),
-             "Tank-v0", seeds=2, progress=False)
+config = jaxdqn.DQNConfig(total_timesteps=2000, learning_starts=500, net_arch=(32,))
+jaxdqn.train(config, "Tank-v0", seeds=2, progress=False)
 t2 = time.perf_counter()
-print(json.dumps({"import_s": t1 - t0, "first_train_s": t2 - t1}))
+jaxdqn.train(config, "Tank-v0", seeds=[5, 9], progress=False)
+t3 = time.perf_counter()
+print(json.dumps({"import_s": t1 - t0, "first_train_s": t2 - t1, "next_train_s": t3 - t2}))
 """
 
 
@@ -94,6 +97,7 @@ def main() -> None:
     first = run(FIRST_CALL)
     print(
         f"import jaxdqn {first['import_s']:.2f} s; a first small train {first['first_train_s']:.2f} s"
+        f"; the same config on other seeds next {first['next_train_s']:.2f} s"
     )
     write_json(args.json, {"machine": info, "cases": rows, "first": first})
 

@@ -108,3 +108,28 @@ def test_a_resumed_run_keeps_the_group_it_started_with(tmp_path, monkeypatch):
     options = RunOptions(progress=False, checkpoint_dir=tmp_path, resume=True)
     resumed = device.prepare(config, env, seeds, None, options)
     assert resumed.plan.config.seed_group_size == 8
+
+
+def test_a_second_run_of_an_equal_plan_reuses_its_compiled_programs(monkeypatch):
+    """``train`` twice on the same id and config traces the step once: the device driver
+    keeps a plan's programs and ``resolve`` gives an id one environment object."""
+    import jaxdqn
+    from jaxdqn.run import device
+
+    traced = []
+    original = device.iteration
+
+    def counting(plan, state, t):
+        traced.append(t)
+        return original(plan, state, t)
+
+    monkeypatch.setattr(device, "iteration", counting)
+    config = jaxdqn.DQNConfig(total_timesteps=200, learning_starts=100, net_arch=(7,))
+    first = jaxdqn.train(config, "Tank-v0", seeds=2, progress=False)
+    assert traced
+    count = len(traced)
+    again = jaxdqn.train(config, "Tank-v0", seeds=2, progress=False)
+    assert len(traced) == count
+    np.testing.assert_array_equal(first.episode_returns, again.episode_returns)
+    jaxdqn.train(config.replace(total_timesteps=300), "Tank-v0", seeds=2, progress=False)
+    assert len(traced) > count  # another schedule: another program

@@ -9,6 +9,7 @@ environment stepped inside the jitted run, or a Gymnasium one stepped on the hos
 from __future__ import annotations
 
 import dataclasses
+import functools
 from typing import Any
 
 from jaxdqn.envs import make as make_env
@@ -58,7 +59,7 @@ def resolve_jax(env: Any) -> tuple[str, Any, Any]:
             "jaxdqn or gymnax environment"
         )
     if isinstance(env, str):
-        environment, params = make_env(env)
+        environment, params = _made(env)
         env_id = env
     else:
         if isinstance(env, tuple) and len(env) == 2:
@@ -79,6 +80,13 @@ def resolve_jax(env: Any) -> tuple[str, Any, Any]:
         )
     _check_discrete(env_id, environment, params)
     return env_id, environment, params
+
+
+@functools.lru_cache(maxsize=32)
+def _made(env_id: str) -> tuple[Any, Any]:
+    """``make(env_id)``, one object per id: environments are stateless, and runs on the same
+    id then have equal plans, whose compiled programs the run layer reuses."""
+    return make_env(env_id)
 
 
 def _check_discrete(env_id: str, environment: Any, params: Any) -> None:

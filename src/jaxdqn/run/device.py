@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import functools
 from collections.abc import Callable, Sequence
 from typing import Any
 
@@ -79,6 +80,34 @@ def device_chunk(step: Callable, length: int) -> Callable:
         return group_state, logs
 
     return lambda block, t0: map_groups(lambda g: run_group(g, t0), block)
+
+
+# The jitted programs of a plan, kept for the runs after it (as the host driver's
+# ``_group_programs``): a second ``train`` of an equal plan (the same config, and the same
+# environment object, which ``resolve`` reuses for an id) traces, lowers and compiles nothing
+# again. A plan's programs depend on the plan alone; the seeds, hyperparameter rows and
+# environment parameters are their arguments.
+@functools.lru_cache(maxsize=16)
+def _init_program(plan: Plan) -> Callable:
+    """``(seeds, hyper, env_params) [num_groups, G, ...] -> state``: every group's initial state."""
+
+    def init_groups(seeds, hyper, env_params):
+        per_group = jax.vmap(lambda s, h, e: init_seed(plan, s, h, e))
+        return jax.lax.map(lambda args: per_group(*args), (seeds, hyper, env_params))
+
+    return jax.jit(init_groups)
+
+
+@functools.lru_cache(maxsize=32)
+def _chunk_program(plan: Plan, length: int) -> Callable:
+    """``(block, t0) -> (block, logs, block.diverged)``: ``length`` steps of a device's block."""
+    chunk = device_chunk(lambda s, t: iteration(plan, s, t), length)
+
+    def run_groups(block, t):
+        block, logs = chunk(block, t)
+        return block, logs, block.diverged
+
+    return jax.jit(run_groups, donate_argnums=0)
 
 
 def to_host(tree: Any) -> Any:
@@ -230,13 +259,7 @@ class DeviceRun:
         self.state: SeedState | None = None
         self._pending: collections.deque = collections.deque()
         self._kept: Any = None  # the host copy of the state a checkpoint writes
-        self._chunks: dict[int, Callable] = {}
-
-        def init_groups(seeds, hyper, env_params):
-            per_group = jax.vmap(lambda s, h, e: init_seed(plan, s, h, e))
-            return jax.lax.map(lambda args: per_group(*args), (seeds, hyper, env_params))
-
-        self._init = jax.jit(init_groups)
+        self._init = _init_program(plan)
 
     # -- the mesh ------------------------------------------------------------------------------
 
@@ -291,15 +314,7 @@ class DeviceRun:
     def chunk_program(self, length: int) -> Callable:
         """The jitted program of ``length`` steps that each device runs on its block of
         groups: ``(block, t0) -> (block, logs, block.diverged)``, the block donated."""
-        if length not in self._chunks:
-            chunk = device_chunk(lambda s, t: iteration(self.plan, s, t), length)
-
-            def run_groups(block, t):
-                block, logs = chunk(block, t)
-                return block, logs, block.diverged
-
-            self._chunks[length] = jax.jit(run_groups, donate_argnums=0)
-        return self._chunks[length]
+        return _chunk_program(self.plan, length)
 
     def chunk_memory(self, length: int):
         """XLA's memory analysis of one device's chunk program, compiled from shapes alone
