@@ -133,3 +133,26 @@ def test_a_second_run_of_an_equal_plan_reuses_its_compiled_programs(monkeypatch)
     np.testing.assert_array_equal(first.episode_returns, again.episode_returns)
     jaxdqn.train(config.replace(total_timesteps=300), "Tank-v0", seeds=2, progress=False)
     assert len(traced) > count  # another schedule: another program
+
+
+def test_evaluate_again_reuses_its_program_and_draws_the_same_returns(monkeypatch):
+    import jaxdqn
+    from jaxdqn.run import device
+
+    config = jaxdqn.DQNConfig(total_timesteps=200, learning_starts=100, net_arch=(6,))
+    result = jaxdqn.train(config, "Tank-v0", seeds=2, progress=False)
+    traced = []
+    original = device.greedy_returns
+
+    def counting(*args, **kwargs):
+        traced.append(1)
+        return original(*args, **kwargs)
+
+    monkeypatch.setattr(device, "greedy_returns", counting)
+    first = jaxdqn.evaluate(result, episodes=3)
+    assert len(traced) == 1
+    np.testing.assert_array_equal(jaxdqn.evaluate(result, episodes=3), first)
+    assert len(traced) == 1
+    setpoint = jaxdqn.make("Tank-v0", set_point=50.0)  # other parameters: another program
+    assert not np.array_equal(jaxdqn.evaluate(result, setpoint, episodes=3), first)
+    assert len(traced) == 2

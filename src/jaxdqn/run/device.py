@@ -412,14 +412,39 @@ def evaluate(
     if not plan.eval_steps:
         raise ValueError(f"{env.env_id}: evaluation needs an environment with max_steps_in_episode")
     memory.check_evaluation_memory(plan, len(result.seeds), episodes)
-    env_params = env.env_params
+    run = _evaluation_program(plan, _ByValue(env.env_params), episodes, seed_offset, epsilon)
+    return np.asarray(run(result.params, jnp.asarray(result.seeds, jnp.int32)))
 
-    @jax.jit
+
+class _ByValue:
+    """A pytree of arrays, hashed and compared by its structure and its leaves' bytes."""
+
+    def __init__(self, tree: Any):
+        leaves, treedef = jax.tree.flatten(tree)
+        arrays = [np.asarray(x) for x in leaves]
+        self.tree = tree
+        self.key = (treedef, tuple((a.dtype.str, a.shape, a.tobytes()) for a in arrays))
+
+    def __hash__(self) -> int:
+        return hash(self.key)
+
+    def __eq__(self, other: object) -> bool:
+        return isinstance(other, _ByValue) and self.key == other.key
+
+
+@functools.lru_cache(maxsize=16)
+def _evaluation_program(
+    plan: Plan, env_params: _ByValue, episodes: int, seed_offset: int, epsilon: float
+) -> Callable:
+    """``(params, seeds) -> returns [S, episodes]``, kept per plan and environment parameters
+    as the training programs are. The parameters stay constants of the program: passed as
+    arguments, Acrobot's returns differed (its dynamics amplify the last bit)."""
+
     def run(params, seeds):
         def one(p, s):
             key = jax.random.fold_in(seed_key(plan, s, STREAM_EVAL), 2**30 + seed_offset)
-            return greedy_returns(plan, p, env_params, key, episodes, epsilon)
+            return greedy_returns(plan, p, env_params.tree, key, episodes, epsilon)
 
         return jax.vmap(one)(params, seeds)
 
-    return np.asarray(run(result.params, jnp.asarray(result.seeds, jnp.int32)))
+    return jax.jit(run)
