@@ -52,6 +52,19 @@ def test_nothing_but_the_command_line_imports_the_experiments():
     assert importers == []
 
 
+def test_the_experiments_use_no_single_seed_or_run_layer_internals():
+    """Experiments are clients: they train through ``jaxdqn``'s public names, never through
+    the agent's or the run layer's modules."""
+    reached = sorted(
+        f"{module} -> {target}"
+        for module, targets in imports.import_graph().items()
+        if imports.room(module) == "experiments"
+        for target in targets
+        if imports.room(target) in ("dqn", "run", "api")
+    )
+    assert reached == []
+
+
 def test_no_module_imports_itself_through_others():
     assert imports.cycles(imports.import_graph()) == []
 

@@ -14,6 +14,7 @@ from typing import Any
 import jax
 import numpy as np
 
+import jaxdqn
 from jaxdqn import plots, stats
 from jaxdqn.config import DQNConfig
 from jaxdqn.envs import make
@@ -301,10 +302,8 @@ def _dqn_measures(setting: str, env, params, dqn: DQNConfig, dqn_result, rows: l
     """``(returns by episode [S, E], max_a Q for goal G [S, F])`` of the final networks;
     appends the setting's metrics rows (success read from ``jaxdqn.q_values`` on every
     (cell, goal) observation)."""
-    from jaxdqn.api import q_values
-
     n = env.num_free_cells
-    q = q_values(dqn_result, all_observations(env).reshape(-1, 4), (env, params))
+    q = jaxdqn.q_values(dqn_result, all_observations(env).reshape(-1, 4), (env, params))
     q = q.reshape(dqn_result.num_seeds, n, n, 4)
     dqn_final = maze_analysis.greedy_success_of_tables(env, params, q)  # [S, P]
     counts = dqn_result.episode_counts
@@ -330,9 +329,7 @@ def _dqn_measures(setting: str, env, params, dqn: DQNConfig, dqn_result, rows: l
 
 
 def _train_dqn(config: DQNConfig, env, params, seeds: int, progress: bool):
-    from jaxdqn.api import train
-
-    return train(config, (env, params), seeds=seeds, progress=progress)
+    return jaxdqn.train(config, (env, params), seeds=seeds, progress=progress)
 
 
 def _figures(out, config, tab_results, tab_success, dqn_curves, dqn_values, envs) -> None:
