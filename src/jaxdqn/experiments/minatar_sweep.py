@@ -29,7 +29,11 @@ from jaxdqn.experiments.outputs import Outputs
 from jaxdqn.experiments.rollout import config_changes
 from jaxdqn.io.rundir import record
 
-DEFAULT_SEEDS = 4  # the issue's minimum per α; the paper ran 30 at one α
+#: Seeds per α: ``minatar.comparison`` gives an interval from 5 seeds (a bootstrap of fewer
+#: is refused), so 5 is the fewest that can say which α matches the paper's curve; 6 costs
+#: the same on a 2-core CPU (30 agents fill 32 rows in groups of 4 on 2 devices, 25 would
+#: be padded to 32). The paper ran 30 at one α.
+DEFAULT_SEEDS = 6
 LOG2_ALPHAS = (-9, -10, -11, -12, -13)
 MAIN_LOG2_ALPHA = -12  # presets.MINATAR's 2.5e-4 = 2^-11.97, the committed runs' step size
 #: Frames per seed. Tiny holds one whole Freeway episode (2,501 frames), so that a test can
