@@ -110,49 +110,41 @@ def test_a_resumed_run_keeps_the_group_it_started_with(tmp_path, monkeypatch):
     assert resumed.plan.config.seed_group_size == 8
 
 
-def test_a_second_run_of_an_equal_plan_reuses_its_compiled_programs(monkeypatch):
-    """``train`` twice on the same id and config traces the step once: the device driver
-    keeps a plan's programs and ``resolve`` gives an id one environment object."""
+def test_a_second_call_of_an_equal_plan_reuses_its_compiled_programs(monkeypatch):
+    """``train`` twice on the same id and config traces the step once, and ``evaluate``
+    twice traces its episodes once: the run layer keeps a plan's programs and ``resolve``
+    gives an id one environment object. Other parameters or another schedule are another
+    program."""
     import jaxdqn
+    from jaxdqn.dqn.agent import make_plan
+    from jaxdqn.envs.resolve import resolve
     from jaxdqn.run import device
 
-    traced = []
-    original = device.iteration
+    traced = {"step": 0, "episodes": 0}
 
-    def counting(plan, state, t):
-        traced.append(t)
-        return original(plan, state, t)
+    def counting(name, original):
+        def wrapper(*args, **kwargs):
+            traced[name] += 1
+            return original(*args, **kwargs)
 
-    monkeypatch.setattr(device, "iteration", counting)
+        return wrapper
+
+    monkeypatch.setattr(device, "iteration", counting("step", device.iteration))
+    monkeypatch.setattr(device, "greedy_returns", counting("episodes", device.greedy_returns))
     config = jaxdqn.DQNConfig(total_timesteps=200, learning_starts=100, net_arch=(7,))
     first = jaxdqn.train(config, "Tank-v0", seeds=2, progress=False)
-    assert traced
-    count = len(traced)
+    steps = traced["step"]
+    assert steps
     again = jaxdqn.train(config, "Tank-v0", seeds=2, progress=False)
-    assert len(traced) == count
+    assert traced["step"] == steps
     np.testing.assert_array_equal(first.episode_returns, again.episode_returns)
-    jaxdqn.train(config.replace(total_timesteps=300), "Tank-v0", seeds=2, progress=False)
-    assert len(traced) > count  # another schedule: another program
-
-
-def test_evaluate_again_reuses_its_program_and_draws_the_same_returns(monkeypatch):
-    import jaxdqn
-    from jaxdqn.run import device
-
-    config = jaxdqn.DQNConfig(total_timesteps=200, learning_starts=100, net_arch=(6,))
-    result = jaxdqn.train(config, "Tank-v0", seeds=2, progress=False)
-    traced = []
-    original = device.greedy_returns
-
-    def counting(*args, **kwargs):
-        traced.append(1)
-        return original(*args, **kwargs)
-
-    monkeypatch.setattr(device, "greedy_returns", counting)
-    first = jaxdqn.evaluate(result, episodes=3)
-    assert len(traced) == 1
-    np.testing.assert_array_equal(jaxdqn.evaluate(result, episodes=3), first)
-    assert len(traced) == 1
-    setpoint = jaxdqn.make("Tank-v0", set_point=50.0)  # other parameters: another program
-    assert not np.array_equal(jaxdqn.evaluate(result, setpoint, episodes=3), first)
-    assert len(traced) == 2
+    returns = jaxdqn.evaluate(first, episodes=3)
+    np.testing.assert_array_equal(jaxdqn.evaluate(first, episodes=3), returns)
+    assert traced["episodes"] == 1
+    setpoint = jaxdqn.make("Tank-v0", set_point=50.0)
+    assert not np.array_equal(jaxdqn.evaluate(first, setpoint, episodes=3), returns)
+    assert traced["episodes"] == 2
+    env = resolve("Tank-v0")
+    plan = make_plan(config, env.environment, env.env_params)
+    assert make_plan(config, env.environment, env.env_params) == plan
+    assert make_plan(config.replace(total_timesteps=300), env.environment, env.env_params) != plan
