@@ -103,3 +103,22 @@ def test_resume_continues_a_checkpoint_per_named_call(tmp_path):
     (out / "checkpoint" / "other").mkdir()
     with pytest.raises(OutputError, match=r"checkpoint/alphas9_10_11_12_13/mine\.txt"):
         prepare_output(out, overwrite=False, resume=True, finished="summary.md", kind="experiment")
+
+
+def test_resume_continues_an_arms_checkpoint_and_refuses_a_file_added_to_it(tmp_path):
+    """``rainbow-minatar`` checkpoints each arm into ``checkpoints/<arm>/``: orbax's layout
+    there is jaxdqn's, a user's file is not."""
+    out = tmp_path / "exp"
+    write_owned(out, "experiment.json", json.dumps({"experiment": "rainbow-minatar"}).encode())
+    record(out, ["checkpoints/rainbow/"])
+    arm = out / "checkpoints" / "rainbow"
+    (arm / "step_000000001000").mkdir(parents=True)
+    (arm / "latest.json").write_text("{}")
+    output = prepare_output(
+        out, overwrite=False, resume=True, finished="summary.md", kind="experiment"
+    )
+    assert output.resume
+    output.release()
+    (arm / "notes.txt").write_text("mine")
+    with pytest.raises(OutputError, match=r"checkpoints/rainbow/notes\.txt"):
+        prepare_output(out, overwrite=False, resume=True, finished="summary.md", kind="experiment")
