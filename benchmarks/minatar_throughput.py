@@ -57,7 +57,6 @@ from jaxdqn.dqn.agent import init_seed as init_seed_state
 from jaxdqn.dqn.buffer import Batch
 from jaxdqn.dqn.update import Hyper, make_optimizer
 from jaxdqn.envs.resolve import resolve_jax
-from jaxdqn.experiments import minatar
 
 HERE = Path(__file__).resolve().parent
 MINATAR_VENV = HERE / ".minatar-venv"
@@ -231,18 +230,21 @@ def make_env() -> tuple[Any, Any]:
     return jaxdqn.make(ENV_ID, **ENV_KWARGS)
 
 
-def minatar_config(steps: int, group: int) -> jaxdqn.DQNConfig:
+def minatar_config(steps: int, group: int | None) -> jaxdqn.DQNConfig:
     """The paper's config for ``steps`` frames per seed (learning_starts stays 5,000; ε's
-    decay length changes with the budget, which costs nothing in speed)."""
+    decay length changes with the budget, which costs nothing in speed); ``group`` None: the
+    trainer chooses."""
     return presets.MINATAR.replace(total_timesteps=steps, seed_group_size=group)
 
 
-def train_row(env: Any, seeds: int, group: int, steps: int) -> dict[str, Any]:
+def train_row(env: Any, seeds: int, group: int | None, steps: int) -> dict[str, Any]:
     run = _common.timed_train(minatar_config(steps, group), env, seeds)
-    devices = min(len(jax.devices()), -(-seeds // group))
+    chosen = run.result.config.seed_group_size
+    devices = min(len(jax.devices()), -(-seeds // chosen))
     row = {
         "seeds": seeds,
-        "group_size": group,
+        "group_size": chosen,
+        "chosen_by_trainer": group is None,
         "devices": devices,
         "steps_per_seed": steps,
         "timed_steps": run.timed_steps,
@@ -256,7 +258,7 @@ def train_row(env: Any, seeds: int, group: int, steps: int) -> dict[str, Any]:
         "peak_rss_mib": _common.peak_rss_mib(),
     }
     print(
-        f"  G={group:>2} devices {devices}: {row['frames_per_s']:,.0f} frames/s "
+        f"  G={chosen:>2}{' (the trainer chose it)' if group is None else ''} devices {devices}: {row['frames_per_s']:,.0f} frames/s "
         f"({row['frames_per_s_per_seed']:,.1f} per seed; {row['frames_per_cpu_s']:,.0f} per "
         f"CPU-second, CPU {row['cpu_percent']:.0f}%), first chunk {row['first_chunk_s']:.1f} s, "
         f"whole call {row['total_s']:.1f} s; {_common.load_now()}",
@@ -331,8 +333,8 @@ def env_step_rate(env: Any, seeds: int, group: int) -> float:
 
 def trainer_step_rate(plan: Any, env_params: Any, seeds: int, group: int, whole: bool) -> float:
     """The trainer's own step at a frame past the warm-up, on a seed's real state (its
-    buffer, network, optimizer): ``learner.learn`` (sampling, the update, the divergence
-    guard) or, ``whole``, ``trainer.iteration`` (acting, the environment, storing, learning,
+    buffer, network, optimizer): ``dqn.agent.learn`` (sampling, the update, the divergence
+    guard) or, ``whole``, ``dqn.agent.iteration`` (acting, the environment, storing, learning,
     the target's schedule). The step index stays fixed: the same row is written again."""
     t = jnp.int32(plan.config.learning_starts + 1_000)
     hyper = Hyper.from_config(plan.config)
@@ -471,8 +473,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
     parser.add_argument(
         "--group-size",
         type=int,
-        default=minatar.CPU_GROUP_SIZE,
-        help="seed_group_size of the headline (default: the MinAtar experiment's on the CPU)",
+        default=None,
+        help="seed_group_size of the headline (default: none set, the trainer chooses)",
     )
     parser.add_argument(
         "--profile-group-sizes", type=int, nargs="*", default=[8, 16], help="other G to train"
@@ -505,8 +507,8 @@ def profile(env: Any, args: argparse.Namespace, rows: list[dict]) -> dict[str, A
     """The pieces of a training frame at the headline's layout, each alone, beside its
     training rate: seconds per frame (summed over seeds) of each, as a share of training's."""
     _, environment, env_params = resolve_jax(env)
-    plan = make_plan(minatar_config(args.steps, args.group_size), environment, env_params)
-    seeds, group = args.seeds, args.group_size
+    seeds, group = args.seeds, rows[0]["group_size"]  # the headline's, as it ran
+    plan = make_plan(minatar_config(args.steps, group), environment, env_params)
     rates = {
         "env_step": env_step_rate(env, seeds, group),
         "update": update_rate(plan, seeds, group),
@@ -518,8 +520,8 @@ def profile(env: Any, args: argparse.Namespace, rows: list[dict]) -> dict[str, A
     names = {
         "env_step": "the environment step alone (uniform actions)",
         "update": "the update alone (gradient_update on batches made once)",
-        "learn": "learner.learn: sampling + the update + the divergence guard",
-        "iteration": "trainer.iteration: + acting, the env step, storing, the target schedule",
+        "learn": "dqn.agent.learn: sampling + the update + the divergence guard",
+        "iteration": "dqn.agent.iteration: + acting, the env step, storing, the target schedule",
         "training": "training (jaxdqn.train, after the first chunk)",
     }
     print(

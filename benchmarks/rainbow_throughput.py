@@ -3,9 +3,10 @@ at 16 seeds, the cost of each component over plain DQN at the same settings, the
 against flashbax's at flashbax's own benchmark sizes, and Dopamine's own JAX full Rainbow as
 the peer.
 
-1. **Rainbow, 16 seeds.** ``_common.timed_train``: frames/s summed over the seeds after the
-   first chunk (no compilation, no ``learning_starts`` warm-up), and over the whole call
-   (compilation included; JAX's persistent compilation cache is off here).
+1. **Rainbow, 16 seeds**, grouped as the trainer chooses (``seed_group_size`` unset).
+   ``_common.timed_train``: frames/s summed over the seeds after the first chunk (no
+   compilation, no ``learning_starts`` warm-up), and over the whole call (compilation
+   included; JAX's persistent compilation cache is off here).
 2. **Each component over DQN**, the same settings otherwise (``component_configs``): DQN is
    ``REVISITING_RAINBOW`` with every component off (uniform replay, 1-step, one atom, no
    noise, no dueling, no double, the squared loss, ε 0.01); then each of PER, C51, noisy and
@@ -157,8 +158,8 @@ def component_configs(frames: int, learning_starts: int) -> dict[str, DQNConfig]
     """DQN (every component of ``REVISITING_RAINBOW`` off), each component on alone, and
     the full Rainbow, at ``frames`` with the rest of the preset's settings."""
     rainbow = presets.REVISITING_RAINBOW.replace(
-        total_timesteps=frames, learning_starts=learning_starts, seed_group_size=SEEDS
-    )
+        total_timesteps=frames, learning_starts=learning_starts
+    )  # the seed group left to the trainer, as a user who changes nothing gets it
     dqn = rainbow.replace(
         prioritized_replay=False, n_steps=1, num_atoms=1, noisy=False, dueling=False,
         double_dqn=False, loss="mse",
@@ -184,10 +185,12 @@ def time_components(frames: int, learning_starts: int) -> dict[str, dict[str, An
         total_frames = SEEDS * config.total_timesteps
         rows[name] = {
             **run.row_fields(),
+            "group_size": run.result.config.seed_group_size,
             "frames_per_s_with_compilation": total_frames / run.total_s,
         }
         print(
-            f"  {name:8s} {run.steps_per_s:>10,.0f} frames/s after the first chunk   "
+            f"  {name:8s} G={rows[name]['group_size']:<2} "
+            f"{run.steps_per_s:>10,.0f} frames/s after the first chunk   "
             f"{rows[name]['frames_per_s_with_compilation']:>9,.0f} with compilation "
             f"(whole call {run.total_s:.1f} s)",
             flush=True,
@@ -351,7 +354,10 @@ def main(argv: list[str] | None = None) -> int:
     jax.config.update("jax_enable_compilation_cache", False)
     info = _common.machine_info(extra_packages=("flashbax",))
     _common.print_header("Rainbow on MinAtar Breakout: jaxdqn, its components, Dopamine", info)
-    print(f"jaxdqn: {SEEDS} seeds × {args.frames:,} frames each, one seed group", flush=True)
+    print(
+        f"jaxdqn: {SEEDS} seeds × {args.frames:,} frames each, each in the seed groups the trainer chooses",
+        flush=True,
+    )
     components = time_components(args.frames, learning_starts)
     for name, row in components.items():
         print(f"  {name:8s} step cost {row['step_cost_over_dqn']:.2f}× DQN's")

@@ -105,8 +105,9 @@ FIELD_HELP: dict[str, str] = {
     "eval_freq": "greedy evaluation every this many steps (0: only at the end)",
     "eval_episodes": "episodes per in-loop evaluation",
     "seed_group_size": "seeds vmapped together; a seed's numbers depend on it, not on the "
-    "seed or device count (none: chosen when training starts, 8 on the CPU, on a GPU or TPU "
-    "all of a device's seeds, halved until a group's batch fits in memory)",
+    "seed or device count (none: chosen when training starts: on the CPU up to 8, halved "
+    "while the group's learners exceed 16 MiB; on a GPU or TPU all of a device's seeds, "
+    "halved until a group's batch fits in memory)",
     "prng_impl": "JAX PRNG implementation: threefry, rbg or unsafe_rbg",
 }
 

@@ -9,6 +9,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+import pytest
 
 from xla_flags import suite_flags
 
@@ -58,8 +59,14 @@ def test_the_seed_group_size_is_chosen_per_backend():
     from jaxdqn.run.memory import CPU_GROUP_SIZE, choose_group_size
 
     mib = 2**20
-    # The CPU: always the fixed group, whatever the seeds and memory.
+    # The CPU: the group from the learner's bytes alone, whatever the seeds and memory.
     assert choose_group_size("cpu", 1024, 2, 10 * mib, mib, 2**40) == CPU_GROUP_SIZE == 8
+    assert choose_group_size("cpu", 3, 1, 10 * mib, mib, 1, 0.65 * mib) == 8
+    for seeds, devices in ((1, 1), (16, 2), (4096, 8)):
+        assert choose_group_size("cpu", seeds, devices, 50 * mib, mib, None, 2.02 * mib) == 4
+    # The learners of presets.DOPAMINE_MINATAR_RAINBOW and REVISITING_RAINBOW on MinAtar.
+    assert choose_group_size("cpu", 16, 2, 50 * mib, mib, None, 7.48 * mib) == 2
+    assert choose_group_size("cpu", 16, 2, 50 * mib, mib, None, 17.45 * mib) == 1
     # A GPU with room: all of a device's seeds in one group.
     assert choose_group_size("gpu", 1024, 1, 10 * mib, mib, 80 * 2**30) == 1024
     assert choose_group_size("gpu", 1000, 4, 10 * mib, mib, 80 * 2**30) == 250
@@ -82,6 +89,27 @@ def test_a_config_without_a_group_size_trains_with_the_backends_and_records_it()
     assert result.config.seed_group_size == 8  # jax.devices() are CPUs here
     fixed = jaxdqn.train(config.replace(seed_group_size=8), "Tank-v0", seeds=3, progress=False)
     np.testing.assert_array_equal(result.episode_returns, fixed.episode_returns)
+
+
+def test_the_cpu_group_follows_the_learner_not_the_seed_count():
+    """MinAtar's CNN (a 2 MiB learner) is grouped in 4 on the CPU, an MLP in 8, whatever the
+    number of seeds: the choice reads the config's shapes, not the run."""
+    pytest.importorskip("gymnax")
+    import jaxdqn
+    from jaxdqn import presets
+    from jaxdqn.envs.resolve import resolve
+    from jaxdqn.options import RunOptions
+    from jaxdqn.run import device
+
+    breakout = resolve(jaxdqn.make("gymnax:Breakout-MinAtar"))
+    tank = resolve("Tank-v0")
+    mlp = jaxdqn.DQNConfig(total_timesteps=200, learning_starts=100)
+    for seeds in (1, 16):
+        seeds = np.arange(seeds)
+        run = device.prepare(presets.MINATAR, breakout, seeds, None, RunOptions(progress=False))
+        assert run.plan.config.seed_group_size == 4
+        run = device.prepare(mlp, tank, seeds, None, RunOptions(progress=False))
+        assert run.plan.config.seed_group_size == 8
 
 
 def test_a_resumed_run_keeps_the_group_it_started_with(tmp_path, monkeypatch):

@@ -32,7 +32,6 @@ import math
 import warnings
 from pathlib import Path
 
-import jax
 import numpy as np
 import pandas as pd
 
@@ -108,10 +107,10 @@ def arm_configs(game: str, scale: str) -> dict[str, DQNConfig]:
     """Every arm's config at the scale's frame budget, ε's 250,000-step decay kept in steps."""
     frames = FRAMES[scale]
     epsilon_decay = {"exploration_fraction": min(1.0, DECAY_STEPS / frames)}
-    shared = {
-        "total_timesteps": frames,
-        "seed_group_size": minatar.CPU_GROUP_SIZE if jax.default_backend() == "cpu" else None,
-    }
+    # Each arm's seed group is the trainer's (``run.memory.choose_group_size``): on the CPU
+    # it follows the arm's network (Rainbow's C51 heads alone, DQN's in 8), the fastest
+    # measured for each (``benchmarks/group_size.py``), and the config alone decides it.
+    shared = {"total_timesteps": frames}
     if scale == "tiny":
         shared.update(
             learning_starts=200, buffer_size=frames, target_update_interval=200, seed_group_size=2

@@ -189,7 +189,7 @@ def prepare(
 
         if (group := saved_group_size(options.checkpoint_dir)) is not None:
             plan = dataclasses.replace(plan, config=config.replace(seed_group_size=group))
-    plan = memory.with_group_size(plan, len(seeds), state_bytes[0], devices)
+    plan = memory.with_group_size(plan, len(seeds), state_bytes, devices)
     saved_env = env_record.describe(env.env_id, env.environment, env.env_params)
     hyper_values = common.hyper_rows(config, len(seeds), hyper_overrides)
     return DeviceRun(
@@ -220,7 +220,7 @@ class DeviceRun:
         hyper_values: dict[str, np.ndarray],
         options: RunOptions,
         *,
-        state_bytes: tuple[int, int] | None = None,
+        state_bytes: memory.StateBytes | None = None,
         saved_env: tuple[Any, Any] | None = None,
     ):
         config = plan.config

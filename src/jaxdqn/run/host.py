@@ -307,7 +307,7 @@ def train(
     plan = host_plan(config, env.host)
     devices = list(jax.devices() if options.devices is None else options.devices)
     state_bytes = memory.seed_state_bytes(plan, None)
-    plan = memory.with_group_size(plan, len(seeds), state_bytes[0], devices)
+    plan = memory.with_group_size(plan, len(seeds), state_bytes, devices)
     memory.check_memory(
         plan, len(seeds), None, devices[0], 1, plan.config.seed_group_size, state_bytes=state_bytes
     )

@@ -6,7 +6,7 @@ from __future__ import annotations
 import dataclasses
 import math
 import os
-from typing import Any
+from typing import Any, NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -15,19 +15,31 @@ from jaxdqn.dqn.agent import Plan, init_state
 from jaxdqn.dqn.update import Hyper
 
 
-def seed_state_bytes(plan: Plan, env_params: Any, obs: Any = None) -> tuple[int, int]:
-    """Bytes of one seed's device state and of its replay buffer, from shapes alone."""
+class StateBytes(NamedTuple):
+    """Bytes of one seed's device state (``total``), of its replay buffer, and of its learner:
+    the parameters, target parameters and optimizer state every update reads and writes."""
+
+    total: int
+    buffer: int
+    learner: int
+
+
+def seed_state_bytes(plan: Plan, env_params: Any, obs: Any = None) -> StateBytes:
+    """One seed's ``StateBytes``, from shapes alone: a first observation is never allocated
+    (an image env of 100,000² pixels is refused by the check, not by an out-of-memory error
+    while estimating)."""
     hyper = Hyper.from_config(plan.config)
-    # Shapes alone: a first observation is never allocated (an image env of 100,000² pixels
-    # is refused by the check, not by an out-of-memory error while estimating).
     first_obs = jax.ShapeDtypeStruct((plan.config.num_envs, *plan.obs_shape), plan.obs_dtype)
     shapes = jax.eval_shape(
         lambda obs: init_state(plan, jnp.int32(0), hyper, obs, env_params, None, plan.num_evals),
         first_obs,
     )
-    total = sum(math.prod(x.shape) * x.dtype.itemsize for x in jax.tree.leaves(shapes))
-    buffer = sum(math.prod(x.shape) * x.dtype.itemsize for x in jax.tree.leaves(shapes.buffer))
-    return total, buffer
+    learner = (shapes.params, shapes.target_params, shapes.opt_state)
+    return StateBytes(_nbytes(shapes), _nbytes(shapes.buffer), _nbytes(learner))
+
+
+def _nbytes(tree: Any) -> int:
+    return sum(math.prod(x.shape) * x.dtype.itemsize for x in jax.tree.leaves(tree))
 
 
 def batch_bytes(plan: Plan) -> int:
@@ -112,10 +124,17 @@ def _resident_bytes() -> int:
         return 0
 
 
-#: The CPU's seed group: 8 seeds vmapped together measured fastest per core
-#: (``benchmarks/train_throughput.py``, its group-size section), and a fixed group keeps each
-#: seed's numbers independent of how many seeds and devices a run has.
+#: The CPU's largest seed group: 8 seeds vmapped together measured fastest per core for the
+#: MLPs (``benchmarks/train_throughput.py``, its group-size section).
 CPU_GROUP_SIZE = 8
+#: On the CPU a group is halved while its seeds' learners (``StateBytes.learner``: what each
+#: update reads and writes) take more than this. ``benchmarks/group_size.py``, 16 seeds on
+#: 2 cores: MinAtar's 2.0 MiB learner ran fastest in groups of 4 (1.26× groups of 8),
+#: ``presets.DOPAMINE_MINATAR_RAINBOW``'s 7.5 MiB in 2 (1.54× 8), ``REVISITING_RAINBOW``'s
+#: 17.4 MiB alone (1.11× 8); the reach CNN's 0.65 MiB and the MLPs keep 8. The group
+#: depends on the config alone, never on the number of seeds or devices, so a seed's
+#: numbers do not either.
+CPU_GROUP_LEARNER_BYTES = 16 * 2**20
 
 
 def choose_group_size(
@@ -125,13 +144,19 @@ def choose_group_size(
     per_seed_bytes: int,
     batch_bytes_per_seed: int,
     available: int | None,
+    learner_bytes: int = 0,
 ) -> int:
-    """``seed_group_size`` for a config that leaves it ``None``: ``CPU_GROUP_SIZE`` on the CPU;
-    on a GPU or TPU, all of a device's seeds in one group (one vmapped batch fills the device
-    far better than groups run one after another), halved until the state of the device's
-    seeds and one group's batches fit in ``available`` bytes (a quarter kept free)."""
+    """``seed_group_size`` for a config that leaves it ``None``. On the CPU the largest power
+    of two up to ``CPU_GROUP_SIZE`` whose learners fit in ``CPU_GROUP_LEARNER_BYTES``
+    (``learner_bytes`` per seed). On a GPU or TPU all of a device's seeds in one group (one
+    vmapped batch fills the device far better than groups run one after another), halved
+    until the state of the device's seeds and one group's batches fit in ``available`` bytes
+    (a quarter kept free)."""
     if platform == "cpu":
-        return CPU_GROUP_SIZE
+        group = CPU_GROUP_SIZE
+        while group > 1 and group * learner_bytes > CPU_GROUP_LEARNER_BYTES:
+            group //= 2
+        return group
     per_device = -(-num_seeds // num_devices)
     group = per_device
     if available is None:
@@ -142,16 +167,22 @@ def choose_group_size(
     return group
 
 
-def with_group_size(plan: Plan, num_seeds: int, per_seed_bytes: int, devices: list) -> Plan:
+def with_group_size(plan: Plan, num_seeds: int, state: StateBytes, devices: list) -> Plan:
     """``plan`` with ``seed_group_size`` chosen (``choose_group_size``) if its config leaves
-    it ``None``; ``per_seed_bytes``: one seed's state (``seed_state_bytes``)."""
+    it ``None``; ``state``: one seed's ``seed_state_bytes``."""
     config = plan.config
     if config.seed_group_size is not None:
         return plan
     device = devices[0]
     available, _ = available_memory(device)
     group = choose_group_size(
-        device.platform, num_seeds, len(devices), per_seed_bytes, batch_bytes(plan), available
+        device.platform,
+        num_seeds,
+        len(devices),
+        state.total,
+        batch_bytes(plan),
+        available,
+        state.learner,
     )
     return dataclasses.replace(plan, config=config.replace(seed_group_size=group))
 
@@ -189,7 +220,7 @@ def check_mesh_memory(
     devices: list[jax.Device],
     *,
     checkpoints: bool,
-    state_bytes: tuple[int, int] | None = None,
+    state_bytes: StateBytes | None = None,
 ) -> None:
     """``check_memory`` for seeds spread over ``devices`` in whole groups (``run.device``).
 
@@ -222,7 +253,7 @@ def check_memory(
     *,
     group_copies: int = 0,
     checkpoints: bool = False,
-    state_bytes: tuple[int, int] | None = None,
+    state_bytes: StateBytes | None = None,
 ) -> None:
     """Refuse a run whose device state would not fit, naming the setting to lower; called
     before anything is allocated, padding included.
@@ -234,7 +265,7 @@ def check_memory(
     groups copies the one it trains). ``checkpoints``: the run writes checkpoints, whose
     host copies (``CHECKPOINT_COPIES``) count against the host's memory. ``state_bytes``:
     ``seed_state_bytes`` when the caller has it (traced once per run)."""
-    per_seed, buffer = state_bytes or seed_state_bytes(plan, env_params)
+    per_seed, buffer, _ = state_bytes or seed_state_bytes(plan, env_params)
     padded = padded_count(num_seeds, multiple)
     group = min(plan.config.seed_group_size, padded)
     needed = per_seed * padded / num_places + (batch_bytes(plan) + group_copies * per_seed) * group
