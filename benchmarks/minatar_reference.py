@@ -81,6 +81,21 @@ SENSITIVITY_TICKS: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
     "freeway": ((-12, -10, -8), (0, 10, 20, 30, 40, 50)),
     "space_invaders": ((-13, -12, -11, -10, -9), (0, 50, 100, 150)),
 }
+#: The figure of the paper's first version (arXiv v1), which MinAtar's README showed until
+#: 87c2bc8 replaced it with the two figures above: DQN's learning curves (beside its
+#: ablations and actor-critic) at ``examples/dqn.py``'s one step size, 2.5e-4 (2^-11.97).
+#: Read from the checkout's history, at the commit that added it.
+FIRST_VERSION = ("3d3e816", "img/results.gif")
+FIRST_VERSION_TICKS: dict[str, tuple[tuple[float, ...], tuple[float, ...]]] = {
+    "seaquest": ((0, 1, 2, 3, 4, 5), (0, 5, 10, 15, 20)),
+    "breakout": ((0, 1, 2, 3, 4, 5), (0, 2, 4, 6, 8, 10)),
+    "asterix": ((0, 1, 2, 3, 4, 5), (0, 5, 10, 15)),
+    "freeway": ((0, 1, 2, 3, 4, 5), (0, 10, 20, 30, 40, 50)),
+    "space_invaders": ((0, 1, 2, 3, 4, 5), (0, 50, 100, 150)),
+}
+#: The first version's end: its last reading at or after this many frames (the DQN line lies
+#: under "DQN without target" at 5M in three panels).
+FIRST_VERSION_END = 4_500_000
 FRAME_GRID = np.arange(10_000, 5_000_001, 10_000)  # the learning curves' rows
 REPORTED_FRAMES = (100_000, 250_000, 500_000, 1_000_000, 2_000_000, 5_000_000)
 PRESET_LOG2_STEP = -12  # presets.MINATAR's 2.5e-4 = 2^-11.97, the sweep's 2^-12
@@ -113,6 +128,18 @@ def read_figure(minatar: Path, name: str) -> bytes:
     if done.returncode != 0:
         raise FileNotFoundError(f"{path}: not found, and {minatar} is not a git directory")
     return done.stdout
+
+
+def read_at(minatar: Path, commit: str, path: str) -> bytes:
+    """``git show commit:path`` of a checkout or a bare repository."""
+    for where in (["-C", str(minatar)], ["--git-dir", str(minatar)]):
+        done = subprocess.run(["git", *where, "show", f"{commit}:{path}"], capture_output=True)
+        if done.returncode == 0:
+            return done.stdout
+    raise FileNotFoundError(
+        f"{minatar}: no {path} at {commit} (a clone with its history is needed: git clone "
+        "https://github.com/kenjyoung/MinAtar, not --depth 1)"
+    )
 
 
 def source_commit(minatar: Path) -> str:
@@ -532,11 +559,42 @@ def end_points(learning: list[dict], sensitivity: list[dict]) -> list[dict]:
     return found
 
 
-def check(learning: list[dict], sensitivity: list[dict]) -> list[str]:
+def first_version_ends(first: list[dict], sensitivity: list[dict]) -> list[dict]:
+    """Per game: the first version's last reading at or after ``FIRST_VERSION_END``, and every
+    step size of the sensitivity figure whose point lies within the two drawn half-widths."""
+    found = []
+    for game in GAMES:
+        rows = [r for r in first if r["game"] == game and int(r["frames"]) >= FIRST_VERSION_END]
+        points = [r for r in sensitivity if r["game"] == game]
+        if not rows or not points:
+            continue
+        end = max(rows, key=lambda r: int(r["frames"]))
+        within = [
+            int(r["log2_step_size"])
+            for r in points
+            if abs(float(end["mean"]) - float(r["final_mean"])) <= _half(end) + _half(r)
+        ]
+        nearest = min(points, key=lambda r: abs(float(end["mean"]) - float(r["final_mean"])))
+        found.append({"game": game, "end": end, "within": within, "nearest": nearest})
+    return found
+
+
+def check(
+    learning: list[dict], sensitivity: list[dict], first: list[dict] | None = None
+) -> list[str]:
     """The failures (none when the reading passes): each learning curve's 5M end point must
     equal the sensitivity figure's point at the game's best step size within the two drawn
-    half-widths, and the DQN line must match ``KNOWN_READINGS``."""
+    half-widths, the DQN line must match ``KNOWN_READINGS``, and the first version's ends
+    must lie nearest the preset's step size where the sweep separates it (Seaquest, Asterix)."""
     failures = []
+    ends = {e["game"]: e for e in first_version_ends(first or [], sensitivity)}
+    for game in ("seaquest", "asterix") if first is not None else ():
+        nearest = ends[game]["nearest"]["log2_step_size"] if game in ends else None
+        if nearest is None or int(nearest) != PRESET_LOG2_STEP:
+            failures.append(
+                f"{game}: the first version's end lies nearest 2^{nearest}, not the preset's "
+                f"2^{PRESET_LOG2_STEP}"
+            )
     ends = end_points(learning, sensitivity)
     for game in sorted(set(GAMES) - {e["game"] for e in ends}):
         failures.append(f"{game}: no reading at 5M frames or in the sensitivity figure")
@@ -604,6 +662,7 @@ def readme(
     learning: list[dict],
     sensitivity: list[dict],
     failures: list[str],
+    first: list[dict],
 ) -> str:
     lines = [
         "# The MinAtar paper's DQN curves, digitised",
@@ -619,8 +678,12 @@ def readme(
         "```",
         "",
         f"Source: kenjyoung/MinAtar at `{commit}`, "
-        + ", ".join(f"`{FIGURES[n]}` (sha256 `{d[:12]}…`)" for n, d in digests.items())
-        + f". The DQN line's colour: RGB {tuple(int(c) for c in colour)}.",
+        + ", ".join(
+            f"`{FIGURES[n]}` (sha256 `{d[:12]}…`)" for n, d in digests.items() if n in FIGURES
+        )
+        + f"; and `{FIRST_VERSION[1]}` at `{FIRST_VERSION[0]}` (sha256 "
+        f"`{digests['first_version'][:12]}…`), the figure of the paper's first version. The DQN "
+        f"line's colour: RGB {tuple(int(c) for c in colour)}.",
         "",
         "- `learning_curves.csv`: `game, frames, mean, band_low, band_high, shade_visible`, every "
         "10,000 frames where the line can be read: the figure's 100-episode moving average of the "
@@ -628,6 +691,8 @@ def readme(
         "- `sensitivity.csv`: `game, log2_step_size, final_mean, band_low, band_high, "
         "shade_visible, segments_disagree_by`: the mean return of the final 100 episodes at each "
         "step size 2^k that the DQN line reaches.",
+        "- `learning_curves_first_version.csv`: the same columns as `learning_curves.csv`, read "
+        "from the first version's figure (below).",
         "",
         "## What the band is",
         "",
@@ -662,7 +727,7 @@ def readme(
     ]
     for figure, figure_panels in panels.items():
         for p in figure_panels:
-            unit = "M frames" if figure == "learning" else "log2 α"
+            unit = "log2 α" if figure == "sensitivity" else "M frames"
             lines.append(
                 f"| {figure} | {p.game} | {', '.join(f'{t:.1f}' for t in p.x.ticks)} | "
                 f"{p.x.residual_px:.2f} px ({p.x.residual_units:.4f} {unit}) | "
@@ -743,7 +808,73 @@ def readme(
         + ("All checks pass." if not failures else "Failed: " + "; ".join(failures)),
         "",
     ]
-    return "\n".join(lines)
+    return "\n".join(lines + first_version_section(first, learning, sensitivity))
+
+
+def first_version_section(
+    first: list[dict], learning: list[dict], sensitivity: list[dict]
+) -> list[str]:
+    """The README's account of the first version's figure: its ends against the sensitivity
+    figure, and its readings."""
+    lines = [
+        "## The first version's figure, at the preset's step size",
+        "",
+        f"`{FIRST_VERSION[1]}`, added at `{FIRST_VERSION[0]}` and shown in MinAtar's README "
+        "until 87c2bc8 replaced it with the two figures above, is the figure of the paper's "
+        "first version: DQN's learning curves (30 runs each, read here as above) beside DQN "
+        "without replay, DQN without a target network and actor-critic. `examples/dqn.py` has "
+        "one step size, 2.5e-4 (2^-11.97, `presets.MINATAR`'s), unchanged from the first commit "
+        "to today but for an unused momentum constant; the first version swept no step size. "
+        "Its curves' ends test that they are at it: each game's last reading at or after "
+        f'{FIRST_VERSION_END:,} frames ("DQN without target" covers the DQN line at 5M in '
+        "three panels) against the sensitivity figure's points:",
+        "",
+        f"| game | first version's end | 2^{PRESET_LOG2_STEP}'s final mean | nearest point | "
+        "step sizes within the widths | the later learning curve at 5M |",
+        "|---|---|---|---|---|---|",
+    ]
+    for e in first_version_ends(first, sensitivity):
+        preset = [r for r in sensitivity if r["game"] == e["game"]
+                  and int(r["log2_step_size"]) == PRESET_LOG2_STEP]  # fmt: skip
+        later = learning_at(learning, e["game"], 5_000_000)
+        lines.append(
+            f"| {e['game']} | {float(e['end']['mean']):.2f} ± {_half(e['end']):.2f} at "
+            f"{int(e['end']['frames']) / 1e6:g}M | "
+            + (f"{float(preset[0]['final_mean']):.2f} ± {_half(preset[0]):.2f}" if preset else "–")
+            + f" | 2^{e['nearest']['log2_step_size']} | "
+            + (", ".join(f"2^{k}" for k in e["within"]) or "none")
+            + " | "
+            + (f"{float(later['mean']):.2f}" if later else "–")
+            + " |"
+        )
+    lines += [
+        "",
+        "Where the sweep separates the preset's step size from the later curves' (Seaquest and "
+        "Asterix, whose later curves end near 2^-13's point), the first version's ends lie "
+        "nearest 2^-12 and far from the later curves: its curves are at the preset's step "
+        "size, as its script has it. Freeway's and Space Invaders' sweeps are flat within the "
+        "widths around 2^-12, so there the ends cannot tell step sizes apart; Breakout's end "
+        "lies nearest 2^-11 (its moving average is noisy, ±0.3 from column to column, late in "
+        "the run) and does not confirm it. So the first version's curves, not the later ones, "
+        "are the reference for `presets.MINATAR` as it is; the later ones are the reference "
+        "for each game's best step size.",
+        "",
+        "Readings of the first version's DQN line (its drawn extent); – where another curve "
+        "covers it:",
+        "",
+        "| game | " + " | ".join(f"{f:,}" for f in REPORTED_FRAMES) + " |",
+        "|---|" + "---|" * len(REPORTED_FRAMES),
+    ]
+    for game in GAMES:
+        cells = []
+        for f in REPORTED_FRAMES:
+            row = learning_at(first, game, f)
+            cells.append(
+                "–" if row is None
+                else f"{float(row['mean']):.2f} ({float(row['band_low']):.2f}–{float(row['band_high']):.2f})"
+            )  # fmt: skip
+        lines.append(f"| {game} | " + " | ".join(cells) + " |")
+    return [*lines, ""]
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -752,26 +883,36 @@ def main(argv: list[str] | None = None) -> int:
     parser.add_argument("--out", type=Path, default=DEFAULT_OUT, help=f"default: {DEFAULT_OUT}")
     args = parser.parse_args(argv)
     data = {name: read_figure(args.minatar, name) for name in FIGURES}
+    data["first_version"] = read_at(args.minatar, *FIRST_VERSION)
     learning_panels, colour = read_panels(
         rgb(data["learning"]), LEARNING_TICKS, ("log(frames)", np.log)
     )
+    first_panels, _ = read_panels(
+        rgb(data["first_version"]), FIRST_VERSION_TICKS, ("log(frames)", np.log)
+    )
+    first = learning_rows(first_panels)
     sensitivity_panels, _ = read_panels(
         rgb(data["sensitivity"]), SENSITIVITY_TICKS, ("step size", lambda k: np.exp2(k))
     )
     learning, sensitivity = learning_rows(learning_panels), sensitivity_rows(sensitivity_panels)
-    failures = check(learning, sensitivity)
+    failures = check(learning, sensitivity, first)
     commit = source_commit(args.minatar)
     digests = {name: hashlib.sha256(d).hexdigest() for name, d in data.items()}
     args.out.mkdir(parents=True, exist_ok=True)
     write_csv(args.out / "learning_curves.csv", learning)
     write_csv(args.out / "sensitivity.csv", sensitivity)
-    panels = {"learning": learning_panels, "sensitivity": sensitivity_panels}
-    text = readme(commit, digests, colour, panels, learning, sensitivity, failures)
+    write_csv(args.out / "learning_curves_first_version.csv", first)
+    panels = {
+        "learning": learning_panels,
+        "sensitivity": sensitivity_panels,
+        "first version": first_panels,
+    }
+    text = readme(commit, digests, colour, panels, learning, sensitivity, failures, first)
     (args.out / "README.md").write_text(text)
     for line in failures:
         print("check failed:", line, file=sys.stderr)
     print(f"kenjyoung/MinAtar {commit}: wrote {args.out}/learning_curves.csv, sensitivity.csv, "
-          f"README.md; {'every check passes' if not failures else f'{len(failures)} checks failed'}")  # fmt: skip
+          f"learning_curves_first_version.csv, README.md; {'every check passes' if not failures else f'{len(failures)} checks failed'}")  # fmt: skip
     return 1 if failures else 0
 
 

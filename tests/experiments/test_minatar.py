@@ -154,3 +154,5 @@ def test_the_committed_summaries_are_what_their_files_give(tmp_path):
     overview = minatar.overview(copy)
     assert overview == (committed / "summary.md").read_text()
     assert "| Freeway-MinAtar | 8 × 500,000 |" in overview and "| 34.46 ± 1.74 |" in overview
+    # The first version's figure, at the preset's step size: Breakout agrees there.
+    assert "| 6.72 ± 0.20 | +0.11 [-0.40, +0.62] | agrees (margin ±1) |" in overview

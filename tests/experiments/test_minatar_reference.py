@@ -77,3 +77,19 @@ def test_the_experiments_constants_are_the_readings(script, readings):
         margin = round(0.1 * float(ends[game]["end"]["mean"]), 1)
         assert minatar.EQUIVALENCE_MARGIN[game] == margin, game
     assert minatar.REFERENCE_CSV == REFERENCE / "learning_curves.csv"
+
+
+def test_the_first_versions_curves_end_at_the_presets_step_size(script, readings):
+    """The first version's figure (``learning_curves_first_version.csv``) is at the preset's
+    step size: where the sweep separates 2^-12 from the later curves' step size (Seaquest,
+    Asterix) its ends lie nearest 2^-12, and the later curves' ends lie far from them."""
+    learning, sensitivity = readings
+    first = script.read_csv(REFERENCE / "learning_curves_first_version.csv")
+    assert script.check(learning, sensitivity, first) == []
+    ends = {e["game"]: e for e in script.first_version_ends(first, sensitivity)}
+    for game in ("seaquest", "asterix"):
+        assert int(ends[game]["nearest"]["log2_step_size"]) == script.PRESET_LOG2_STEP
+        later = script.learning_at(learning, game, 5_000_000)
+        assert float(later["mean"]) - float(ends[game]["end"]["mean"]) > 3, game
+    for row in first:
+        assert float(row["band_low"]) <= float(row["mean"]) <= float(row["band_high"]), row

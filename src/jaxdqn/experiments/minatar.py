@@ -55,6 +55,10 @@ ENV_OPTIONS = {"sticky_action_prob": 0.1, "use_minimal_action_set": False}
 REFERENCE_CSV = (
     Path(__file__).resolve().parents[3] / "docs/experiments/minatar-reference/learning_curves.csv"
 )
+#: The same digitisation of the paper's first version's figure: its DQN curves at the one
+#: step size of the paper's script, ``presets.MINATAR``'s 2.5e-4 (the later figure's curves
+#: are most likely each game's best step size; docs/experiments/minatar-reference/).
+FIRST_VERSION_CSV = REFERENCE_CSV.with_name("learning_curves_first_version.csv")
 PAPER_RUNS = 30
 #: The equivalence margin of ``verdict``, per game: a tenth of the paper's DQN at 5M frames
 #: (the digitised curve's end: 10.09, 43.45, 17.30, 50.21), rounded to 0.1. Fixed before
@@ -153,7 +157,8 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool, game: str = DEFAUL
     out.write_csv("curve.csv", _curve_table(game, frames, curves, reference))
     out.save_figure(_curve_figure(game, frames, curves, reference), "curve.png")
     _write_gif(out, game, result)
-    text = _summary(game, scale, config, per_seed, frames[-1], environment, True, reference)
+    first = load_reference(default=FIRST_VERSION_CSV)
+    text = _summary(game, scale, config, per_seed, frames[-1], environment, True, reference, first)
     out.write_text("summary.md", text)
 
 
@@ -234,13 +239,16 @@ def _episodes(result) -> pd.DataFrame:
 # --------------------------------------------------------------------------------------------
 
 
-def load_reference(path: str | Path | None = None) -> pd.DataFrame | None:
+def load_reference(
+    path: str | Path | None = None, default: Path = REFERENCE_CSV
+) -> pd.DataFrame | None:
     """The digitised learning curves (``game, frames, mean, band_low, band_high, ...``) from
-    ``path``, by default ``REFERENCE_CSV``; None where the default is absent."""
+    ``path``, by default ``default`` (``REFERENCE_CSV``, or ``FIRST_VERSION_CSV``); None where
+    the default is absent."""
     if path is None:
-        if not REFERENCE_CSV.is_file():
+        if not default.is_file():
             return None
-        path = REFERENCE_CSV
+        path = default
     return pd.read_csv(path)
 
 
@@ -515,10 +523,14 @@ def _summary(
     environment: dict | None,
     has_episodes: bool,
     reference: pd.DataFrame | None,
+    first_version: pd.DataFrame | None = None,
 ) -> str:
     final = per_seed[f"final_{WINDOW}_episodes_mean"].to_numpy(np.float64)
     seeds, episodes = len(per_seed), per_seed["train_episodes"].to_numpy()
     found = comparison(game, final, frames, reference)
+    at_preset = comparison(game, final, frames, first_version)
+    if first_version is None:
+        at_preset["reason"] = "no digitised first version (docs/experiments/minatar-reference/)"
     differences = "\n".join(f"- {d}" for d in protocol_differences(game, frames, seeds))
     if environment is None:
         env_line = (
@@ -566,6 +578,11 @@ def _summary(
         "(`minatar.verdict`): the difference's 95% interval inside the margin, agrees; "
         "else excluding 0, differs; else cannot tell.",
         "",
+        "**Against the paper's first version**, whose figure shows DQN at the preset's step "
+        "size (the later figure's curves most likely each game's best; "
+        "docs/experiments/minatar-reference/), by the same rule: "
+        f"{describe_comparison(at_preset, frames)}",
+        "",
         _scale_note(scale, config),
         "",
         "## Protocol differences",
@@ -595,10 +612,15 @@ def _scale_note(scale: str, config: DQNConfig) -> str:
     )
 
 
-def summarize(directory: str | Path, reference: str | Path | None = None) -> str:
+def summarize(
+    directory: str | Path,
+    reference: str | Path | None = None,
+    first_version: str | Path | None = None,
+) -> str:
     """Rewrite one game's ``summary.md``, ``curve.csv`` and ``curve.png`` from the files
     ``run`` wrote there (``experiment.json``, ``per_seed.csv``, ``curve.csv``), with the
-    reference and the rule of this version, without training; returns the summary's text."""
+    references (the paper's figure and its first version's) and the rule of this version,
+    without training; returns the summary's text."""
     directory = Path(directory)
     record_ = json.loads((directory / "experiment.json").read_text())
     game = record_["game"]
@@ -608,6 +630,7 @@ def summarize(directory: str | Path, reference: str | Path | None = None) -> str
     frames = curve["frames"].to_numpy(np.int64)
     seeds = curve[[c for c in curve.columns if c.startswith("seed_row_")]].to_numpy().T
     table = load_reference(reference)
+    first = load_reference(first_version, default=FIRST_VERSION_CSV)
     # Plain writes: a committed copy of a run has no ``.jaxdqn-files`` to record them in.
     atomic_write(
         directory / "curve.csv",
@@ -616,7 +639,7 @@ def summarize(directory: str | Path, reference: str | Path | None = None) -> str
     atomic_write(directory / "curve.png", _png(_curve_figure(game, frames, seeds, table)))
     text = _summary(
         game, record_["scale"], config, per_seed, int(frames[-1]), record_.get("environment"),
-        (directory / "episodes.csv.gz").is_file(), table,
+        (directory / "episodes.csv.gz").is_file(), table, first,
     )  # fmt: skip
     atomic_write(directory / "summary.md", text.encode())
     return text
@@ -632,11 +655,47 @@ def _png(figure) -> bytes:
     return buffer.getvalue()
 
 
-def overview(directory: str | Path, reference: str | Path | None = None) -> str:
+def overview(
+    directory: str | Path,
+    reference: str | Path | None = None,
+    first_version: str | Path | None = None,
+) -> str:
     """``summary.md`` of a folder holding one directory per game (``<directory>/<game>/``,
-    each written by ``run``): the games side by side; returns its text."""
+    each written by ``run``): the games side by side, against the paper's figure and against
+    its first version's; returns its text."""
     directory = Path(directory)
-    table = load_reference(reference)
+    later = _overview_rows(directory, load_reference(reference))
+    first = _overview_rows(directory, load_reference(first_version, default=FIRST_VERSION_CSV))
+    text = "\n".join(
+        [
+            "# MinAtar under the paper's protocol: the games side by side",
+            "",
+            "Each game's directory holds its `summary.md`, curves and per-seed numbers. The "
+            "paper's DQN is its learning curve at the same frame count, digitised from its "
+            "figure (docs/experiments/minatar-reference/), with the drawn band, seaborn's "
+            f"68% interval over {PAPER_RUNS} runs (±1 SE). The verdict (`minatar.verdict`): "
+            "the difference's 95% interval, both sides' standard errors combined, inside the "
+            "equivalence margin (a tenth of the paper's score at 5M frames), agrees; else "
+            "excluding 0, differs; else cannot tell.",
+            "",
+            "Against the paper's figure (its curves most likely at each game's best step size):",
+            "",
+            *later,
+            "",
+            "Against the figure of the paper's first version, whose curves are at the "
+            "preset's step size, 2.5e-4 (read the same way; where another curve covers its "
+            "DQN line there is no reading):",
+            "",
+            *first,
+            "",
+        ]
+    )
+    write_overview(directory, text)  # refuses a user's summary.md and a game's directory
+    return text
+
+
+def _overview_rows(directory: Path, table: pd.DataFrame | None) -> list[str]:
+    """The overview's table of every game in ``directory`` against ``table``."""
     rows = ["| game | seeds × frames | final 100 episodes, mean ± std [95% CI] | paper's DQN "
             "(drawn band) | difference [95% CI] | verdict |",
             "|---|---|---|---|---|---|"]  # fmt: skip
@@ -659,21 +718,4 @@ def overview(directory: str | Path, reference: str | Path | None = None) -> str:
             f"| {GAMES[game]} | {final.size} × {frames:,} | {spread(final)} | {paper} | "
             f"{difference} | {word} |"
         )
-    text = "\n".join(
-        [
-            "# MinAtar under the paper's protocol: the games side by side",
-            "",
-            "Each game's directory holds its `summary.md`, curves and per-seed numbers. The "
-            "paper's DQN is its learning curve at the same frame count, digitised from its "
-            "figure (docs/experiments/minatar-reference/), with the drawn band, seaborn's "
-            f"68% interval over {PAPER_RUNS} runs (±1 SE). The verdict (`minatar.verdict`): "
-            "the difference's 95% interval, both sides' standard errors combined, inside the "
-            "equivalence margin (a tenth of the paper's score at 5M frames), agrees; else "
-            "excluding 0, differs; else cannot tell.",
-            "",
-            *rows,
-            "",
-        ]
-    )
-    write_overview(directory, text)  # refuses a user's summary.md and a game's directory
-    return text
+    return rows
