@@ -127,3 +127,20 @@ def test_a_sweep_the_memory_check_refuses_runs_one_alpha_per_call(freeway, tmp_p
     run_experiment("minatar-sweep", out, seeds=1, scale="tiny", progress=False, game="freeway")
     assert calls == [list(ALPHAS), *([k] for k in ALPHAS)]
     assert len(pd.read_csv(out / "per_seed.csv")) == len(ALPHAS)
+
+
+def test_the_committed_sweep_summaries_are_what_their_files_give(tmp_path):
+    """docs/experiments/minatar-sweep-full/<game>/summary.md, rewritten from the committed
+    per_seed.csv, curves/ and experiment.json with this version's references and rules,
+    equals the committed one."""
+    from pathlib import Path
+
+    committed = Path(__file__).resolve().parents[2] / "docs/experiments/minatar-sweep-full"
+    games = [d for d in sorted(committed.iterdir()) if (d / "per_seed.csv").is_file()]
+    assert games
+    for game in games:
+        copy = tmp_path / game.name
+        shutil.copytree(game, copy)
+        text = minatar_sweep.summarize(copy)
+        assert text == (game / "summary.md").read_text(), game.name
+        assert "first version's figure" in text

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import gzip
 import itertools
+import json
 import math
 import warnings
 from pathlib import Path
@@ -27,7 +28,7 @@ from jaxdqn.config import DQNConfig
 from jaxdqn.experiments import minatar
 from jaxdqn.experiments.outputs import Outputs
 from jaxdqn.experiments.rollout import config_changes
-from jaxdqn.io.rundir import record
+from jaxdqn.io.rundir import atomic_write, record
 
 #: Seeds per α: ``minatar.comparison`` gives an interval from 5 seeds (a bootstrap of fewer
 #: is refused), so 5 is the fewest that can say which α matches the paper's curve; 6 costs
@@ -121,9 +122,31 @@ def run(
             f"curves/{run_name(k)}.csv", minatar._curve_table(game, frames, curves[k], reference)
         )
     out.save_figure(_figure(game, frames, curves, reference), "curve.png")
-    out.write_text(
-        "summary.md", summary(game, scale, config, per_seed, frames, curves, environment, reference)
-    )
+    first = minatar.load_reference(default=minatar.FIRST_VERSION_CSV)
+    text = summary(game, scale, config, per_seed, frames, curves, environment, reference, first)
+    out.write_text("summary.md", text)
+
+
+def summarize(directory: str | Path) -> str:
+    """Rewrite one game's ``summary.md`` from the files ``run`` wrote there
+    (``experiment.json``, ``per_seed.csv``, ``curves/``), with the references and rules of
+    this version, without training; returns its text."""
+    directory = Path(directory)
+    record = json.loads((directory / "experiment.json").read_text())
+    game, scale = record["game"], record["scale"]
+    per_seed = pd.read_csv(directory / "per_seed.csv")
+    curves = {}
+    for k in LOG2_ALPHAS:
+        table = pd.read_csv(directory / "curves" / f"{run_name(k)}.csv")
+        frames = table["frames"].to_numpy(np.int64)
+        curves[k] = table[[c for c in table.columns if c.startswith("seed_row_")]].to_numpy().T
+    text = summary(
+        game, scale, sweep_config(scale, game), per_seed, frames, curves,
+        record["environment"], minatar.load_reference(),
+        minatar.load_reference(default=minatar.FIRST_VERSION_CSV),
+    )  # fmt: skip
+    atomic_write(directory / "summary.md", text.encode())
+    return text
 
 
 def _train_all(
@@ -269,7 +292,11 @@ def summary(
     curves: dict,
     environment: dict,
     reference,
+    first_version=None,
 ) -> str:
+    """``summary.md``: the table per α, the curve and sensitivity comparisons, and the
+    preset's arm beside the committed run and the paper's first version (``first_version``:
+    its digitised curves, ``minatar.FIRST_VERSION_CSV``; None: not compared)."""
     column = f"final_{minatar.WINDOW}_episodes_mean"
     seeds = int((per_seed["log2_alpha"] == MAIN_LOG2_ALPHA).sum())
     name = minatar.GAMES[game]
@@ -357,6 +384,18 @@ def summary(
         "## The main result: 2^-12 beside the committed run",
         "",
         _beside_committed(game, per_seed[per_seed["log2_alpha"] == MAIN_LOG2_ALPHA][column]),
+        "",
+        "Against the paper's first version's figure, whose DQN curves are at the preset's "
+        "step size (docs/experiments/minatar-reference/), by `minatar.verdict`: "
+        + minatar.describe_comparison(
+            minatar.comparison(
+                game,
+                per_seed[per_seed["log2_alpha"] == MAIN_LOG2_ALPHA][column].to_numpy(),
+                int(frames[-1]),
+                first_version,
+            ),
+            int(frames[-1]),
+        ),
         "",
         "Files: `per_seed.csv` (alpha, log2_alpha, seed, final score, episodes, ...), "
         "`episodes.csv.gz` (every training episode with its α), `curves/log2_alpha<k>.csv` "
