@@ -42,3 +42,32 @@ def test_categorical_q_is_the_expectation_of_the_logits():
     np.testing.assert_allclose(
         apply(OBS), (jax.nn.softmax(logits, -1) * z).sum(-1), rtol=1e-5, atol=1e-6
     )
+
+
+def test_the_noisy_layer_is_the_papers_kernel_formed_or_not():
+    """``NoisyDense`` is ``x(μ + σ ⊙ f(p)f(q)ᵀ) + μ_b + σ_b ⊙ f(q)``: on a few rows (acting)
+    a product that never forms the kernel, on a batch the kernel formed; both the same
+    numbers, to float32 rounding, as the formula."""
+    from jaxdqn.dqn.networks import FACTORISED_ROWS, NoisyDense
+
+    layer = NoisyDense(7, sigma0=0.5)
+    params = layer.init(jax.random.key(3), jnp.zeros((1, 11)))["params"]
+    params = {**params, "kernel_sigma": params["kernel_sigma"] * 40}  # noise well above μ
+    rngs = {"noise": jax.random.key(4)}
+
+    def f(u):
+        return jnp.sign(u) * jnp.sqrt(jnp.abs(u))
+
+    for rows in (1, FACTORISED_ROWS, FACTORISED_ROWS + 1, 32):
+        x = jax.random.normal(jax.random.key(rows), (rows, 11))
+        got = layer.apply({"params": params}, x, rngs=rngs)
+        # The key the layer draws p and q from: the first key of its "noise" rng.
+        drawn = layer.apply(
+            {"params": params}, x, rngs=rngs, method=lambda m, x: m.make_rng("noise")
+        )
+        key_in, key_out = jax.random.split(drawn)
+        p, q = f(jax.random.normal(key_in, (11,))), f(jax.random.normal(key_out, (7,)))
+        kernel = params["kernel_mu"] + params["kernel_sigma"] * jnp.outer(p, q)
+        expected = x @ kernel + params["bias_mu"] + params["bias_sigma"] * q
+        np.testing.assert_allclose(got, expected, rtol=2e-5, atol=2e-6, err_msg=f"{rows} rows")
+        assert not np.allclose(got, x @ params["kernel_mu"] + params["bias_mu"], atol=1e-3)

@@ -116,6 +116,15 @@ def conv_specs(
     return list(zip(channels, per_layer(kernels), per_layer(strides), strict=True))
 
 
+#: ``NoisyDense`` applies its noise without forming the noisy kernel on at most this many
+#: rows (an observation per environment, when acting), and forms it on more (a batch, when
+#: learning). Rainbow's 1,600 × 357 heads on XLA:CPU: one row 0.18 ms unformed against 1.4
+#: ms formed; a batch of 32 and its gradient cost more unformed (an update 16.6 ms against
+#: 6.9; docs/benchmarks.md, *Rainbow*). The choice reads the shape one seed sees, so it does
+#: not depend on how many seeds are vmapped.
+FACTORISED_ROWS = 4
+
+
 class NoisyDense(nn.Module):
     """A factorised-Gaussian noisy layer (Fortunato et al., 2018): ``y = x(μ_W + σ_W ⊙ f(p)
     f(q)ᵀ) + μ_b + σ_b ⊙ f(q)``, ``f(u) = sgn(u)√|u|``, ``p [in]`` and ``q [out]`` standard
@@ -144,6 +153,11 @@ class NoisyDense(nn.Module):
 
         noise_in = scaled(jax.random.normal(key_in, (fan_in,)))
         noise_out = scaled(jax.random.normal(key_out, (self.features,)))
+        if math.prod(x.shape[:-1]) <= FACTORISED_ROWS:
+            # x (μ + σ ⊙ p qᵀ) = x μ + ((x ⊙ p) σ) ⊙ q, the kernel never formed: on a few
+            # rows (acting) forming it costs more than the product.
+            noisy = ((x * noise_in) @ kernel_sigma) * noise_out
+            return x @ kernel_mu + noisy + bias_mu + bias_sigma * noise_out
         kernel = kernel_mu + kernel_sigma * jnp.outer(noise_in, noise_out)
         return x @ kernel + bias_mu + bias_sigma * noise_out
 
