@@ -29,6 +29,7 @@ from _common import (
 from jaxdqn import presets
 from jaxdqn.dqn.agent import make_plan
 from jaxdqn.envs.resolve import resolve
+from jaxdqn.experiments import reach_er_tn
 from jaxdqn.run import memory
 
 SEEDS = 16
@@ -48,18 +49,8 @@ def cases(steps: int) -> dict:
     tank = jaxdqn.DQNConfig(
         total_timesteps=steps * 4, train_freq=1, learning_starts=1_000, buffer_size=steps * 4
     )
-    reach = jaxdqn.DQNConfig(
-        total_timesteps=steps * 2,
-        learning_rate=5e-4,
-        buffer_size=steps * 2,
-        learning_starts=1_000,
-        batch_size=32,
-        gamma=0.9,
-        train_freq=4,
-        target_update_interval=500,
-        net_arch=(64, 64),
-        cnn_channels=(16, 32),
-    )  # reach_er_tn's full config
+    reach, image_size = reach_er_tn.SCALES["full"]  # the reach experiment's full config
+    reach = reach.replace(total_timesteps=steps * 2, buffer_size=steps * 2)
     cartpole = presets.CLEANRL.replace(
         total_timesteps=steps * 8, learning_starts=1_000, buffer_size=steps * 8
     )
@@ -67,7 +58,7 @@ def cases(steps: int) -> dict:
         "minatar": _minatar(presets.MINATAR, steps),
         "revisiting_rainbow": _minatar(presets.REVISITING_RAINBOW, steps // 2),
         "dopamine_minatar_rainbow": _minatar(presets.DOPAMINE_MINATAR_RAINBOW, steps // 2),
-        "reach_image": (reach, jaxdqn.make("ReachImage-v0", image_size=16)),
+        "reach_image": (reach, jaxdqn.make("ReachImage-v0", image_size=image_size)),
         "tank": (tank, "Tank-v0"),
         "cartpole": (cartpole, "CartPole-v1"),
     }

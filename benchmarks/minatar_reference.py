@@ -741,18 +741,8 @@ def readme(
         "The DQN line (and its drawn extent) at the frame counts the summaries use; – where "
         "it cannot be read:",
         "",
-        "| game | " + " | ".join(f"{f:,}" for f in REPORTED_FRAMES) + " |",
-        "|---|" + "---|" * len(REPORTED_FRAMES),
+        *readings_table(learning),
     ]
-    for game in GAMES:
-        cells = []
-        for f in REPORTED_FRAMES:
-            row = learning_at(learning, game, f)
-            cells.append(
-                "–" if row is None
-                else f"{float(row['mean']):.2f} ({float(row['band_low']):.2f}–{float(row['band_high']):.2f})"
-            )  # fmt: skip
-        lines.append(f"| {game} | " + " | ".join(cells) + " |")
     hidden = []
     for game in GAMES:
         frames = [int(r["frames"]) for r in learning if r["game"] == game]
@@ -862,19 +852,29 @@ def first_version_section(
         "Readings of the first version's DQN line (its drawn extent); – where another curve "
         "covers it:",
         "",
+        *readings_table(first),
+        "",
+    ]
+    return lines
+
+
+def readings_table(rows: list[dict]) -> list[str]:
+    """The DQN line and its drawn extent at ``REPORTED_FRAMES``, a row per game (– where it
+    has no reading)."""
+    lines = [
         "| game | " + " | ".join(f"{f:,}" for f in REPORTED_FRAMES) + " |",
         "|---|" + "---|" * len(REPORTED_FRAMES),
     ]
     for game in GAMES:
         cells = []
         for f in REPORTED_FRAMES:
-            row = learning_at(first, game, f)
+            row = learning_at(rows, game, f)
             cells.append(
                 "–" if row is None
                 else f"{float(row['mean']):.2f} ({float(row['band_low']):.2f}–{float(row['band_high']):.2f})"
             )  # fmt: skip
         lines.append(f"| {game} | " + " | ".join(cells) + " |")
-    return [*lines, ""]
+    return lines
 
 
 def main(argv: list[str] | None = None) -> int:
