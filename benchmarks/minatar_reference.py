@@ -540,6 +540,16 @@ def _half(row: dict) -> float:
     return (float(row["band_high"]) - float(row["band_low"])) / 2
 
 
+def _within(end: dict, points: list[dict]) -> list[int]:
+    """The log2 step sizes whose sensitivity point lies within the two drawn half-widths of
+    the curve's reading ``end``."""
+    return [
+        int(r["log2_step_size"])
+        for r in points
+        if abs(float(end["mean"]) - float(r["final_mean"])) <= _half(end) + _half(r)
+    ]
+
+
 def end_points(learning: list[dict], sensitivity: list[dict]) -> list[dict]:
     """Per game: the curve at 5M frames, the sensitivity figure's best step size, and every
     step size whose point lies within the two drawn half-widths of the curve's end."""
@@ -550,11 +560,7 @@ def end_points(learning: list[dict], sensitivity: list[dict]) -> list[dict]:
         if end is None or not points:
             continue
         best = max(points, key=lambda r: float(r["final_mean"]))
-        within = [
-            int(r["log2_step_size"])
-            for r in points
-            if abs(float(end["mean"]) - float(r["final_mean"])) <= _half(end) + _half(r)
-        ]
+        within = _within(end, points)
         found.append({"game": game, "end": end, "best": best, "within": within})
     return found
 
@@ -569,11 +575,7 @@ def first_version_ends(first: list[dict], sensitivity: list[dict]) -> list[dict]
         if not rows or not points:
             continue
         end = max(rows, key=lambda r: int(r["frames"]))
-        within = [
-            int(r["log2_step_size"])
-            for r in points
-            if abs(float(end["mean"]) - float(r["final_mean"])) <= _half(end) + _half(r)
-        ]
+        within = _within(end, points)
         nearest = min(points, key=lambda r: abs(float(end["mean"]) - float(r["final_mean"])))
         found.append({"game": game, "end": end, "within": within, "nearest": nearest})
     return found
