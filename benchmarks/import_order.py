@@ -12,12 +12,17 @@ environment steps per second after the first chunk.
   order alone changes nothing.
 - ``configure, gymnax``: ``jaxdqn.configure()`` before ``import gymnax``: the fix.
 
-It also times ``import jaxdqn`` alone (``python -X importtime`` lists what it loads), a
-first small ``train`` after import with a warm cache, and a second ``train`` of the same
-config on other seeds in the same process (which reuses the first one's compiled programs).
+It also times the import a ``train`` needs (``import jaxdqn`` loads its names when first used,
+so the import is timed until ``jaxdqn.train`` resolves, which loads jax, flax and optax), the
+largest modules in it (``python -X importtime``, in a process of its own), a first small
+``train`` after import with a warm cache, split into what JAX reports for it (tracing,
+lowering to MLIR, and compiling, which with a warm cache is loading the executable), and a
+second ``train`` of the same config on other seeds in the same process (which reuses the
+first one's compiled programs).
 
     python benchmarks/import_order.py
     python benchmarks/import_order.py --seeds 16 --steps 20000 --json order.json
+    python benchmarks/import_order.py --first-only   # the import and the first call only
 """
 
 from __future__ import annotations
@@ -54,17 +59,44 @@ print(json.dumps({{"wall_s": wall, "env_steps_per_s": {seeds} * (s1 - s0) / (t1 
 """
 
 FIRST_CALL = """
-import json, time
+import collections, json, time
 t0 = time.perf_counter()
 import jaxdqn
+jaxdqn.train
 t1 = time.perf_counter()
+from jax import monitoring
+events = collections.defaultdict(float)
+monitoring.register_event_duration_secs_listener(
+    lambda name, secs, **kw: events.__setitem__(name, events[name] + secs))
 config = jaxdqn.DQNConfig(total_timesteps=2000, learning_starts=500, net_arch=(32,))
 jaxdqn.train(config, "Tank-v0", seeds=2, progress=False)
 t2 = time.perf_counter()
+first = dict(events)
 jaxdqn.train(config, "Tank-v0", seeds=[5, 9], progress=False)
 t3 = time.perf_counter()
-print(json.dumps({"import_s": t1 - t0, "first_train_s": t2 - t1, "next_train_s": t3 - t2}))
+parts = {"tracing_s": "/jax/core/compile/jaxpr_trace_duration",
+         "lowering_s": "/jax/core/compile/jaxpr_to_mlir_module_duration",
+         "compiling_s": "/jax/core/compile/backend_compile_duration"}
+print(json.dumps({"import_s": t1 - t0, "first_train_s": t2 - t1, "next_train_s": t3 - t2,
+                  **{k: first.get(v, 0.0) for k, v in parts.items()}}))
 """
+
+#: The import a ``train`` needs, timed by ``-X importtime``; the packages reported from it.
+IMPORTTIME = "import jaxdqn; jaxdqn.train"
+PACKAGES_TIMED = ("numpy", "ml_dtypes", "jax", "chex", "optax", "flax", "gymnasium", "jaxdqn.run")
+
+
+def package_imports() -> dict[str, float]:
+    """Each of ``PACKAGES_TIMED``'s cumulative import time in seconds (``-X importtime``: what
+    it imports that was not loaded before it is included, so ``jax`` holds ``ml_dtypes``)."""
+    out = subprocess.run([sys.executable, "-X", "importtime", "-c", IMPORTTIME],
+                         capture_output=True, text=True, timeout=600, check=True)
+    times = {}
+    for line in out.stderr.splitlines():
+        parts = line.removeprefix("import time:").split("|")
+        if len(parts) == 3 and parts[1].strip().isdigit():
+            times.setdefault(parts[2].strip(), int(parts[1]) / 1e6)
+    return {name: times[name] for name in PACKAGES_TIMED if name in times}
 
 
 def run(code: str) -> dict:
@@ -79,13 +111,15 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=16)
     parser.add_argument("--steps", type=int, default=20_000)
     parser.add_argument("--json", default=None)
+    parser.add_argument("--first-only", action="store_true",
+                        help="only the import and the first call, not the import orders")
     args = parser.parse_args()
-    info = machine_info(("gymnax",))
+    info = machine_info(("gymnax", "ml_dtypes"))
     print_header("import order and the first call", info)
     chunk = max(args.steps // 10, 1)
     rows = {}
     run(FIRST_CALL)  # fills the compilation cache for the first-call row
-    for name, imports in CASES.items():
+    for name, imports in ({} if args.first_only else CASES).items():
         code = RUN.format(imports=imports, steps=args.steps, seeds=args.seeds, chunk=chunk)
         run(code)  # warms the cache for this case's programs
         rows[name] = run(code)
@@ -96,10 +130,15 @@ def main() -> None:
         )
     first = run(FIRST_CALL)
     print(
-        f"import jaxdqn {first['import_s']:.2f} s; a first small train {first['first_train_s']:.2f} s"
-        f"; the same config on other seeds next {first['next_train_s']:.2f} s"
+        f"import until jaxdqn.train {first['import_s']:.2f} s; a first small train "
+        f"{first['first_train_s']:.2f} s (tracing {first['tracing_s']:.2f}, lowering "
+        f"{first['lowering_s']:.2f}, compiling {first['compiling_s']:.2f}); the same config on "
+        f"other seeds next {first['next_train_s']:.2f} s"
     )
-    write_json(args.json, {"machine": info, "cases": rows, "first": first})
+    packages = package_imports()
+    print("cumulative imports: " + ", ".join(f"{m} {t:.2f} s" for m, t in packages.items()))
+    write_json(args.json, {"machine": info, "cases": rows, "first": first,
+                           "imports_s": packages})
 
 
 if __name__ == "__main__":
