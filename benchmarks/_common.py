@@ -17,6 +17,8 @@ import resource
 import shlex
 import sys
 import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -27,8 +29,12 @@ jaxdqn.configure()  # before anything below starts JAX
 
 # ruff: noqa: E402
 import jax
+import jax.numpy as jnp
 
 from jaxdqn import prng
+from jaxdqn.dqn.agent import gradient_update
+from jaxdqn.dqn.buffer import Batch
+from jaxdqn.dqn.update import make_optimizer
 
 PACKAGES = ("jax", "jaxlib", "jaxdqn", "flax", "optax", "numpy")
 
@@ -219,3 +225,70 @@ def timed_train(config: Any, env: Any, seeds: int) -> TimedTrain:
         timed_cpu_s=cpu1 - cpu0,
         threads=busy_threads(threads0, threads1, time1 - time0),
     )
+
+
+# -- FLOPs: XLA's count of a program, and the machine's matmul peak ---------------------------
+
+MATMUL_N = 2048  # the peak's matmul: [n, n] @ [n, n] float32
+
+
+def xla_flops(fn: Callable, *args: Any) -> float:
+    analysis = jax.jit(fn).lower(*args).compile().cost_analysis()
+    if isinstance(analysis, list | tuple):  # older jax: one dict per computation
+        analysis = analysis[0]
+    return float(analysis.get("flops", float("nan")))
+
+
+def _zero_seed(plan: Any) -> tuple[Any, Any, Batch]:
+    """One seed's network, optimizer state and a batch of zeros (FLOPs do not depend on the
+    values)."""
+    params = plan.network.init(jax.random.key(0), jnp.zeros((1, *plan.obs_shape), plan.obs_dtype))
+    n = plan.batch_size
+    batch = Batch(
+        obs=jnp.zeros((n, *plan.obs_shape), plan.obs_dtype),
+        action=jnp.zeros(n, jnp.int32),
+        returns=jnp.zeros(n),
+        discount=jnp.full(n, plan.config.gamma),
+        next_obs=jnp.zeros((n, *plan.obs_shape), plan.obs_dtype),
+    )
+    return params, make_optimizer(plan.config).init(params), batch
+
+
+def update_flops(plan: Any) -> float:
+    """XLA's FLOP count of one seed's ``gradient_update`` on a batch: the online forward and
+    backward, the target's forward, the optimizer."""
+    params, opt, batch = _zero_seed(plan)
+    return xla_flops(
+        lambda p, t, o, b: gradient_update(plan, p, t, o, b), params, params, opt, batch
+    )
+
+
+def act_flops(plan: Any) -> float:
+    """XLA's FLOP count of one seed's acting forward on one observation."""
+    params, _, batch = _zero_seed(plan)
+    return xla_flops(plan.network.apply, params, batch.obs[:1])
+
+
+def matmul_peak(n: int = MATMUL_N, repeats: int = 4) -> float:
+    """float32 FLOP/s of an ``n × n`` matmul, one per JAX device, all devices at once: the
+    best of three rounds of ``repeats`` calls per device."""
+    devices = jax.devices()
+    matmul = jax.jit(lambda a, b: a @ b)
+    pairs = [
+        jax.device_put((jnp.ones((n, n), jnp.float32), jnp.full((n, n), 0.5, jnp.float32)), d)
+        for d in devices
+    ]
+
+    def drive(i: int, count: int) -> None:
+        for _ in range(count):
+            jax.block_until_ready(matmul(*pairs[i]))
+
+    best = 0.0
+    with ThreadPoolExecutor(len(devices)) as pool:
+        list(pool.map(lambda i: drive(i, 1), range(len(devices))))  # compile
+        for _ in range(3):
+            start = time.perf_counter()
+            list(pool.map(lambda i: drive(i, repeats), range(len(devices))))
+            elapsed = time.perf_counter() - start
+            best = max(best, len(devices) * repeats * 2 * n**3 / elapsed)
+    return best

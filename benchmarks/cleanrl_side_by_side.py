@@ -24,7 +24,11 @@ imports, done before, are not). JAX's persistent compilation cache, which import
 turns on, is off here, so the first row (16 seeds by default) compiles as a first run does;
 a later row may reuse what an earlier one compiled in this process.
 
-The target: 16 jaxdqn seeds × N steps in less wall time than CleanRL's one seed × N.
+The target: 16 jaxdqn seeds × N steps in less wall time than CleanRL's one seed × N. Beside
+it, the FLOP bound (``flop_bound``): the least wall time any program doing jaxdqn's arithmetic
+(XLA's FLOP count of the updates and acting forwards) could take at the machine's measured
+float32 matmul peak, for each seed count, and the FLOP/s each would need to finish within
+CleanRL's one seed's time.
 
     python benchmarks/cleanrl_side_by_side.py --cleanrl cleanrl          # the full run, 500k steps
     python benchmarks/cleanrl_side_by_side.py --cleanrl cleanrl --quick  # a smoke run
@@ -55,6 +59,8 @@ import jax
 import _common
 import jaxdqn
 from jaxdqn import presets
+from jaxdqn.dqn.agent import make_plan
+from jaxdqn.envs.resolve import resolve_jax
 
 HERE = Path(__file__).resolve().parent
 VENV = HERE / ".cleanrl-venv"
@@ -315,9 +321,9 @@ def jaxdqn_side(args: argparse.Namespace, config: jaxdqn.DQNConfig) -> list[dict
         f"{'first chunk s':>13} {'total s':>7}"
     )
     rows = []
-    for seeds in args.seeds:
+    for round_, seeds in ((r, n) for r in range(args.rounds) for n in args.seeds):
         run = _common.timed_train(config, args.env, seeds)
-        row = {"seeds": seeds, **run.row_fields(), "cpu_percent": run.cpu_percent}
+        row = {"seeds": seeds, "round": round_, **run.row_fields(), "cpu_percent": run.cpu_percent}
         row["threads"] = [{"name": name, "cores": cores} for name, cores in run.threads]
         print(
             f"{seeds:>5} {run.devices:>7} {run.steps_per_s:>11,.0f} {run.steps_per_cpu_s:>9,.0f} "
@@ -350,6 +356,45 @@ def target_check(cleanrl: dict[str, Any] | None, rows: list[dict[str, Any]]) -> 
         "cleanrl_wall_without_imports_s": without_imports,
         "met_without_cleanrl_imports": ours["total_s"] < without_imports,
     }
+
+
+def flop_bound(
+    config: jaxdqn.DQNConfig, env: str, seed_counts: list[int], cleanrl: dict[str, Any] | None
+) -> dict[str, Any]:
+    """The least wall time any program doing jaxdqn's arithmetic could take on this machine:
+    XLA's FLOP count of a seed's run (``(T - learning_starts) / train_freq`` updates and ``T``
+    acting forwards) over the measured float32 matmul peak (``_common.matmul_peak``, the
+    fastest arithmetic this machine does), per seed count; and the FLOP/s that a seed count
+    would need to finish within CleanRL's one seed's wall time."""
+    plan = make_plan(config, *resolve_jax(env)[1:])
+    update, act = _common.update_flops(plan), _common.act_flops(plan)
+    steps = config.total_timesteps
+    per_seed = (steps - config.learning_starts) / config.train_freq * update + steps * act
+    peak = _common.matmul_peak()
+    bound = {
+        "update_flops": update,
+        "act_flops": act,
+        "flops_per_seed": per_seed,
+        "matmul_peak_flops_per_s": peak,
+        "least_s": {str(n): n * per_seed / peak for n in seed_counts},
+    }
+    print(
+        f"## the FLOP bound: XLA counts {update / 1e6:.2f} MFLOP per update, "
+        f"{act / 1e3:.1f} kFLOP per acting forward, {per_seed / 1e12:.3f} TFLOP per seed's run; "
+        f"the measured float32 matmul peak is {peak / 1e9:.1f} GFLOP/s"
+    )
+    for n in seed_counts:
+        line = f"{n:>5} seeds: at least {n * per_seed / peak:,.1f} s at the peak"
+        if cleanrl is not None:
+            needed = n * per_seed / cleanrl["wall_s"]
+            bound.setdefault("needed_to_beat_cleanrl_flops_per_s", {})[str(n)] = needed
+            line += (
+                f"; within CleanRL's {cleanrl['wall_s']:.1f} s needs {needed / 1e9:.1f} GFLOP/s, "
+                f"{needed / peak:.2f}× the peak"
+            )
+        print(line)
+    print()
+    return bound
 
 
 def print_side_by_side(
@@ -400,6 +445,13 @@ def build_parser() -> argparse.ArgumentParser:
         "--env", default="CartPole-v1", help="jaxdqn's env id (gymnax:CartPole-v1: gymnax's)"
     )
     parser.add_argument("--group-size", type=int, default=8, help="jaxdqn's seed_group_size")
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=1,
+        help="jaxdqn's rows this many times, the seed counts alternating (later rounds reuse "
+        "the first one's programs: compare their rates, not their wall times)",
+    )
     parser.add_argument("--cleanrl-timeout", type=int, default=3600, help="seconds, each step")
     _common.add_output_arguments(parser, quick="a smoke run: 20,000 steps, jaxdqn at 2 and 4 seeds")
     return parser
@@ -418,6 +470,8 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
         parser.error(f"--steps {args.steps:,}: at least {shortest:,} (2 × learning_starts)")
     if min(args.seeds) < 1:
         parser.error(f"--seeds {args.seeds}: each at least 1")
+    if args.rounds < 1:
+        parser.error(f"--rounds {args.rounds}: at least 1")
     return args
 
 
@@ -438,6 +492,7 @@ def main(argv: list[str] | None = None) -> int:
     cleanrl = cleanrl_side(args, timed_from)
     rows = jaxdqn_side(args, config)
     target = target_check(cleanrl, rows)
+    bound = flop_bound(config, args.env, args.seeds, cleanrl)
     print_side_by_side(cleanrl, rows, target, args.steps)
     _common.write_json(
         args.json,
@@ -451,6 +506,7 @@ def main(argv: list[str] | None = None) -> int:
             "cleanrl": cleanrl,
             "jaxdqn": rows,
             "target": target,
+            "flop_bound": bound,
         },
     )
     return 0

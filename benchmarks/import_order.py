@@ -89,8 +89,13 @@ PACKAGES_TIMED = ("numpy", "ml_dtypes", "jax", "chex", "optax", "flax", "gymnasi
 def package_imports() -> dict[str, float]:
     """Each of ``PACKAGES_TIMED``'s cumulative import time in seconds (``-X importtime``: what
     it imports that was not loaded before it is included, so ``jax`` holds ``ml_dtypes``)."""
-    out = subprocess.run([sys.executable, "-X", "importtime", "-c", IMPORTTIME],
-                         capture_output=True, text=True, timeout=600, check=True)
+    out = subprocess.run(
+        [sys.executable, "-X", "importtime", "-c", IMPORTTIME],
+        capture_output=True,
+        text=True,
+        timeout=600,
+        check=True,
+    )
     times = {}
     for line in out.stderr.splitlines():
         parts = line.removeprefix("import time:").split("|")
@@ -111,8 +116,11 @@ def main() -> None:
     parser.add_argument("--seeds", type=int, default=16)
     parser.add_argument("--steps", type=int, default=20_000)
     parser.add_argument("--json", default=None)
-    parser.add_argument("--first-only", action="store_true",
-                        help="only the import and the first call, not the import orders")
+    parser.add_argument(
+        "--first-only",
+        action="store_true",
+        help="only the import and the first call, not the import orders",
+    )
     args = parser.parse_args()
     info = machine_info(("gymnax", "ml_dtypes"))
     print_header("import order and the first call", info)
@@ -137,8 +145,7 @@ def main() -> None:
     )
     packages = package_imports()
     print("cumulative imports: " + ", ".join(f"{m} {t:.2f} s" for m, t in packages.items()))
-    write_json(args.json, {"machine": info, "cases": rows, "first": first,
-                           "imports_s": packages})
+    write_json(args.json, {"machine": info, "cases": rows, "first": first, "imports_s": packages})
 
 
 if __name__ == "__main__":

@@ -67,7 +67,6 @@ FRAMES_LINE = re.compile(r"^NUM_FRAMES = 5000000$", re.M)
 ONE_THREAD = {"OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 ENV_ID = "gymnax:Breakout-MinAtar"
 ENV_KWARGS = {"sticky_action_prob": 0.1, "use_minimal_action_set": False}
-MATMUL_N = 2048  # the peak's matmul: [n, n] @ [n, n] float32
 MIN_ROUND_S, ROUNDS = 1.5, 3  # a profile measurement: its best of 3 rounds of >= 1.5 s
 
 
@@ -394,26 +393,10 @@ def update_rate(plan: Any, seeds: int, group: int) -> float:
 # -- FLOPs: XLA's count of one update and one acting forward, and a count by hand -----------
 
 
-def xla_flops(fn: Callable, *args: Any) -> float:
-    analysis = jax.jit(fn).lower(*args).compile().cost_analysis()
-    if isinstance(analysis, list | tuple):  # older jax: one dict per computation
-        analysis = analysis[0]
-    return float(analysis.get("flops", float("nan")))
-
-
 def flops_per_frame(plan: Any) -> dict[str, float]:
     """FLOPs of one training frame of one seed: an update (online forward and backward on
     the batch, target forward on the next observations, RMSProp) and the acting forward."""
-    state = update_state(plan, jnp.int32(0), pool=1)
-    batch = jax.tree.map(lambda x: x[0], state["batches"])
-    update = xla_flops(
-        lambda p, t, o, b: gradient_update(plan, p, t, o, b),
-        state["params"],
-        state["target"],
-        state["opt"],
-        batch,
-    )
-    act = xla_flops(plan.network.apply, state["params"], batch.obs[:1])
+    update, act = _common.update_flops(plan), _common.act_flops(plan)
     h, w, c = plan.obs_shape
     k, filters = plan.config.cnn_kernels[0], plan.config.cnn_channels[0]
     (hidden,) = plan.config.net_arch
@@ -432,31 +415,6 @@ def flops_per_frame(plan: Any) -> dict[str, float]:
         "by_hand_forward": forward,
         "by_hand_conv_share": conv / forward,
     }
-
-
-def matmul_peak(n: int = MATMUL_N, repeats: int = 4) -> float:
-    """float32 FLOP/s of an ``n × n`` matmul, one per JAX device, all devices at once: the
-    best of three rounds of ``repeats`` calls per device."""
-    devices = jax.devices()
-    matmul = jax.jit(lambda a, b: a @ b)
-    pairs = [
-        jax.device_put((jnp.ones((n, n), jnp.float32), jnp.full((n, n), 0.5, jnp.float32)), d)
-        for d in devices
-    ]
-
-    def drive(i: int, count: int) -> None:
-        for _ in range(count):
-            jax.block_until_ready(matmul(*pairs[i]))
-
-    best = 0.0
-    with ThreadPoolExecutor(len(devices)) as pool:
-        list(pool.map(lambda i: drive(i, 1), range(len(devices))))  # compile
-        for _ in range(3):
-            start = time.perf_counter()
-            list(pool.map(lambda i: drive(i, repeats), range(len(devices))))
-            elapsed = time.perf_counter() - start
-            best = max(best, len(devices) * repeats * 2 * n**3 / elapsed)
-    return best
 
 
 # -- main -----------------------------------------------------------------------------------
@@ -611,7 +569,7 @@ def main(argv: list[str] | None = None) -> int:
         f"jaxdqn: presets.MINATAR with total_timesteps {args.steps:,}, {args.seeds} seeds, "
         f"jaxdqn.make({ENV_ID!r}, {options})"
     )
-    peaks = [matmul_peak()]
+    peaks = [_common.matmul_peak()]
     print(f"measured float32 matmul peak: {peaks[0] / 1e9:,.1f} GFLOP/s\n", flush=True)
     paper = paper_side(args)
     env = make_env()
@@ -623,9 +581,9 @@ def main(argv: list[str] | None = None) -> int:
     _, environment, env_params = resolve_jax(env)
     flops = flops_per_frame(make_plan(minatar_config(args.steps, 1), environment, env_params))
     print_flops(flops)
-    peaks.append(matmul_peak())
+    peaks.append(_common.matmul_peak())
     print(
-        f"  measured float32 matmul peak ({MATMUL_N}² matmuls, one per JAX device, all at "
+        f"  measured float32 matmul peak ({_common.MATMUL_N}² matmuls, one per JAX device, all at "
         f"once, best round): {peaks[0] / 1e9:,.1f} GFLOP/s at the start, "
         f"{peaks[1] / 1e9:,.1f} at the end; the higher is the peak"
     )
