@@ -211,23 +211,16 @@ def network_costs() -> dict[str, dict[str, float]]:
         network = make_plan(config, env, env_params).network
         obs = jnp.zeros((config.batch_size, *env.observation_space(env_params).shape))
         params = network.init(jax.random.key(0), obs[:1])
-        forward = jax.jit(network.apply).lower(params, obs).compile().cost_analysis()
-        grad = jax.jit(jax.grad(lambda p, o, net=network: net.apply(p, o).sum()))
-        backward = grad.lower(params, obs).compile().cost_analysis()
+        grad = jax.grad(lambda p, o, net=network: net.apply(p, o).sum())
         rows[name] = {
             "params": int(sum(x.size for x in jax.tree.leaves(params))),
-            "forward_mflop": _flops(forward) / 1e6,
-            "grad_mflop": _flops(backward) / 1e6,
+            "forward_mflop": _common.xla_flops(network.apply, params, obs) / 1e6,
+            "grad_mflop": _common.xla_flops(grad, params, obs) / 1e6,
         }
     base = rows["dqn"]["forward_mflop"] + rows["dqn"]["grad_mflop"]
     for row in rows.values():
         row["update_flops_over_dqn"] = (row["forward_mflop"] + row["grad_mflop"]) / base
     return rows
-
-
-def _flops(analysis: Any) -> float:
-    """The FLOP count of a ``cost_analysis()`` (a dict, or a one-element list of one)."""
-    return float((analysis[0] if isinstance(analysis, list) else analysis)["flops"])
 
 
 # -- the sum tree against flashbax's ---------------------------------------------------------
