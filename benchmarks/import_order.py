@@ -18,7 +18,9 @@ largest modules in it (``python -X importtime``, in a process of its own), a fir
 ``train`` after import with a warm cache, split into what JAX reports for it (tracing,
 lowering to MLIR, and compiling, which with a warm cache is loading the executable), and a
 second ``train`` of the same config on other seeds in the same process (which reuses the
-first one's compiled programs).
+first one's compiled programs). The first call runs in two arms, alternated over
+``--rounds``: with the program store (``jaxdqn.run.programs``: the lowered programs on disk,
+the default) and with the ``jit`` alone (the store off in that process).
 
     python benchmarks/import_order.py
     python benchmarks/import_order.py --seeds 16 --steps 20000 --json order.json
@@ -64,6 +66,9 @@ t0 = time.perf_counter()
 import jaxdqn
 jaxdqn.train
 t1 = time.perf_counter()
+if {no_store}:
+    from jaxdqn.run import programs
+    programs.store_dir = lambda: None
 from jax import monitoring
 events = collections.defaultdict(float)
 monitoring.register_event_duration_secs_listener(
@@ -74,11 +79,11 @@ t2 = time.perf_counter()
 first = dict(events)
 jaxdqn.train(config, "Tank-v0", seeds=[5, 9], progress=False)
 t3 = time.perf_counter()
-parts = {"tracing_s": "/jax/core/compile/jaxpr_trace_duration",
+parts = {{"tracing_s": "/jax/core/compile/jaxpr_trace_duration",
          "lowering_s": "/jax/core/compile/jaxpr_to_mlir_module_duration",
-         "compiling_s": "/jax/core/compile/backend_compile_duration"}
-print(json.dumps({"import_s": t1 - t0, "first_train_s": t2 - t1, "next_train_s": t3 - t2,
-                  **{k: first.get(v, 0.0) for k, v in parts.items()}}))
+         "compiling_s": "/jax/core/compile/backend_compile_duration"}}
+print(json.dumps({{"import_s": t1 - t0, "first_train_s": t2 - t1, "next_train_s": t3 - t2,
+                  **{{k: first.get(v, 0.0) for k, v in parts.items()}}}}))
 """
 
 #: The import a ``train`` needs, timed by ``-X importtime``; the packages reported from it.
@@ -121,12 +126,14 @@ def main() -> None:
         action="store_true",
         help="only the import and the first call, not the import orders",
     )
+    parser.add_argument("--rounds", type=int, default=3, help="first-call rounds, alternated")
     args = parser.parse_args()
     info = machine_info(("gymnax", "ml_dtypes"))
     print_header("import order and the first call", info)
     chunk = max(args.steps // 10, 1)
     rows = {}
-    run(FIRST_CALL)  # fills the compilation cache for the first-call row
+    for no_store in (False, True):  # fills the compilation cache and the program store
+        run(FIRST_CALL.format(no_store=no_store))
     for name, imports in ({} if args.first_only else CASES).items():
         code = RUN.format(imports=imports, steps=args.steps, seeds=args.seeds, chunk=chunk)
         run(code)  # warms the cache for this case's programs
@@ -136,13 +143,18 @@ def main() -> None:
             f"{name:>20}: {row['devices']} device(s), {row['env_steps_per_s']:,.0f} env-steps/s, "
             f"train {row['wall_s']:.1f} s"
         )
-    first = run(FIRST_CALL)
-    print(
-        f"import until jaxdqn.train {first['import_s']:.2f} s; a first small train "
-        f"{first['first_train_s']:.2f} s (tracing {first['tracing_s']:.2f}, lowering "
-        f"{first['lowering_s']:.2f}, compiling {first['compiling_s']:.2f}); the same config on "
-        f"other seeds next {first['next_train_s']:.2f} s"
-    )
+    first = {}
+    for round_ in range(args.rounds):
+        for arm, no_store in (("program store", False), ("jit only", True)):
+            row = first.setdefault(arm, [])
+            row.append(run(FIRST_CALL.format(no_store=no_store)))
+            r = row[-1]
+            print(
+                f"{arm:>13}, round {round_ + 1}: import until jaxdqn.train {r['import_s']:.2f} s; "
+                f"a first small train {r['first_train_s']:.2f} s (tracing {r['tracing_s']:.2f}, "
+                f"lowering {r['lowering_s']:.2f}, compiling {r['compiling_s']:.2f}); the same "
+                f"config on other seeds next {r['next_train_s']:.2f} s"
+            )
     packages = package_imports()
     print("cumulative imports: " + ", ".join(f"{m} {t:.2f} s" for m, t in packages.items()))
     write_json(args.json, {"machine": info, "cases": rows, "first": first, "imports_s": packages})

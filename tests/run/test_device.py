@@ -146,7 +146,7 @@ def test_a_second_call_of_an_equal_plan_reuses_its_compiled_programs(monkeypatch
     import jaxdqn
     from jaxdqn.dqn.agent import make_plan
     from jaxdqn.envs.resolve import resolve
-    from jaxdqn.run import device
+    from jaxdqn.run import device, programs
 
     traced = {"step": 0, "episodes": 0}
 
@@ -157,6 +157,9 @@ def test_a_second_call_of_an_equal_plan_reuses_its_compiled_programs(monkeypatch
 
         return wrapper
 
+    # The plain jit's reuse: a program store (tests/run/test_programs.py) filled by an earlier
+    # process would leave nothing to trace at all.
+    monkeypatch.setattr(programs, "store_dir", lambda: None)
     monkeypatch.setattr(device, "iteration", counting("step", device.iteration))
     monkeypatch.setattr(device, "greedy_returns", counting("episodes", device.greedy_returns))
     config = jaxdqn.DQNConfig(total_timesteps=200, learning_starts=100, net_arch=(7,))

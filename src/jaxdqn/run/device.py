@@ -40,7 +40,7 @@ from jaxdqn.envs.resolve import ResolvedEnv
 from jaxdqn.io.checkpoint import RunIdentity
 from jaxdqn.io.results import TrainResult
 from jaxdqn.options import RunOptions
-from jaxdqn.run import common, loop, memory
+from jaxdqn.run import common, loop, memory, programs
 
 
 def map_groups(fn: Callable, block: Any) -> tuple[Any, Any]:
@@ -108,6 +108,18 @@ def _chunk_program(plan: Plan, length: int) -> Callable:
         return block, logs, block.diverged
 
     return jax.jit(run_groups, donate_argnums=0)
+
+
+@functools.lru_cache(maxsize=16)
+def _stored_init(plan: Plan, key: str) -> Callable:
+    """``_init_program``, lowered once into the program store (``programs``)."""
+    return programs.StoredProgram(_init_program(plan), "init_groups", key, donate=False)
+
+
+@functools.lru_cache(maxsize=32)
+def _stored_chunk(plan: Plan, length: int, key: str) -> Callable:
+    """``_chunk_program``, lowered once into the program store (``programs``)."""
+    return programs.StoredProgram(_chunk_program(plan, length), f"run_groups-{length}", key, True)
 
 
 def to_host(tree: Any) -> Any:
@@ -260,6 +272,9 @@ class DeviceRun:
         self._pending: collections.deque = collections.deque()
         self._kept: Any = None  # the host copy of the state a checkpoint writes
         self._init = _init_program(plan)
+        # Where the environment is one jaxdqn.make built, the programs run from their lowered
+        # form on disk (programs.py): a later process skips tracing and lowering them.
+        self.program_key = programs.plan_key(plan.config, env_identity)
 
     # -- the mesh ------------------------------------------------------------------------------
 
@@ -312,15 +327,18 @@ class DeviceRun:
         )
 
     def chunk_program(self, length: int) -> Callable:
-        """The jitted program of ``length`` steps that each device runs on its block of
-        groups: ``(block, t0) -> (block, logs, block.diverged)``, the block donated."""
-        return _chunk_program(self.plan, length)
+        """The program of ``length`` steps that each device runs on its block of groups:
+        ``(block, t0) -> (block, logs, block.diverged)``, the block donated; from the program
+        store where the run has a key (``programs``), else the ``jit``."""
+        if self.program_key is None:
+            return _chunk_program(self.plan, length)
+        return _stored_chunk(self.plan, length, self.program_key)
 
     def chunk_memory(self, length: int):
         """XLA's memory analysis of one device's chunk program, compiled from shapes alone
         (``Compiled.memory_analysis()``: its arguments, outputs, aliases and temporaries)."""
         step = jax.ShapeDtypeStruct((), jnp.int32)
-        program = self.chunk_program(length).lower(self.block_shapes(), step)
+        program = _chunk_program(self.plan, length).lower(self.block_shapes(), step)
         return program.compile().memory_analysis()
 
     # -- the chunk loop's driver ---------------------------------------------------------------
@@ -342,7 +360,8 @@ class DeviceRun:
                 self.state = self.put(state)
                 return t
         blocks = self.local_blocks(self.put(self.grouped_args))
-        self.state = self.global_array(on_each_device(self._init, [tuple(b) for b in blocks]))
+        init = self._init if self.program_key is None else _stored_init(self.plan, self.program_key)
+        self.state = self.global_array(on_each_device(init, [tuple(b) for b in blocks]))
         return 0
 
     def submit(self, t0: int, t1: int) -> None:

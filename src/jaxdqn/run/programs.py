@@ -1,0 +1,177 @@
+"""The device driver's programs kept lowered on disk, so that a new process skips tracing and
+lowering them.
+
+JAX's persistent compilation cache skips only XLA's compile: every new process still traces
+and lowers each program (for a small Tank run, about 0.75 s and 0.65 s of a 2.2 s first
+call; docs/benchmarks.md, *The import and the first call*). Here each program is exported
+once (``jax.export``: its StableHLO, serialized) into ``programs/`` beside the compilation
+cache, and every later process with the same key loads it and runs it through
+``Exported.call``, whose compile the compilation cache then serves.
+
+The key is everything the lowered program depends on: jaxdqn's own source (a digest of every
+module), the versions of the libraries whose code is traced into it, the backend, jaxdqn's
+process settings that change the lowering (the unrolled threefry) and JAX's numerics flags,
+the config, the environment (only one ``jaxdqn.make`` builds from its id and options, with a
+digest of its parameters; any other environment object's code is not known, so its runs
+do not use the store) and the arguments' structure, shapes and dtypes. A run whose program
+comes from the store and one that exports it run the same executable: both call
+``Exported.call`` (tests/run/test_programs.py holds them bit-identical, and to the plain
+``jit``).
+
+The files are the user's own cache, as trusted as the compilation cache's: a program and
+its output's tree structure (``pickle``). One that cannot be read is exported again.
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import logging
+import os
+import pickle
+import threading
+from collections.abc import Callable
+from importlib import metadata
+from pathlib import Path
+from typing import Any
+
+import jax
+
+log = logging.getLogger("jaxdqn")
+
+#: Changes when the file layout does: a file of another version is never read.
+FORMAT = 1
+#: Libraries whose code a program can hold (an environment's included).
+LIBRARIES = ("jax", "jaxlib", "flax", "optax", "chex", "numpy", "gymnax", "brax", "mujoco-mjx")
+#: JAX's settings that change what a program computes.
+JAX_FLAGS = ("jax_enable_x64", "jax_default_matmul_precision", "jax_threefry_partitionable")
+
+
+def store_dir() -> Path | None:
+    """``programs/`` in JAX's compilation cache folder, or None when the cache is off."""
+    directory = jax.config.jax_compilation_cache_dir
+    if not directory or not jax.config.jax_enable_compilation_cache:
+        return None
+    return Path(directory) / "programs"
+
+
+@functools.cache
+def source_digest() -> str:
+    """A digest of every module of the installed jaxdqn package."""
+    root = Path(__file__).resolve().parents[1]
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+def _version(name: str) -> str:
+    try:
+        return metadata.version(name)
+    except metadata.PackageNotFoundError:
+        return "none"
+
+
+def plan_key(config: Any, env_identity: dict[str, Any] | None) -> str | None:
+    """The part of a program's key its run fixes, or None where its programs are not stored:
+    the store is off, or the environment is not one ``jaxdqn.make`` built (``env_identity``:
+    ``envs.record.identity``'s, its kind ``"jaxdqn"``)."""
+    if store_dir() is None or not env_identity or env_identity.get("kind") != "jaxdqn":
+        return None
+    from jaxdqn import prng
+
+    parts = {
+        "format": FORMAT,
+        "jaxdqn": source_digest(),
+        "libraries": {name: _version(name) for name in LIBRARIES},
+        "backend": [jax.default_backend(), jax.devices()[0].device_kind],
+        "jax_flags": {flag: str(getattr(jax.config, flag)) for flag in JAX_FLAGS},
+        "unrolled_threefry": bool(prng.status()["unrolled"]),
+        "config": repr(config),
+        "env": env_identity,
+    }
+    return hashlib.sha256(json.dumps(parts, sort_keys=True, default=str).encode()).hexdigest()
+
+
+class StoredProgram:
+    """``jitted`` (a ``jax.jit`` of ``fn``), run from its exported form: loaded from the
+    store when a file with its key is there, else exported and written. One exported program
+    per argument structure and shapes, kept for the process. ``donate`` donates the first
+    argument, as ``jitted`` does."""
+
+    def __init__(self, jitted: Callable, name: str, base_key: str, donate: bool):
+        self.jitted, self.name, self.base_key, self.donate = jitted, name, base_key, donate
+        self._calls: dict[str, Callable] = {}
+        self._lock = threading.Lock()  # each device's thread calls it (devices.on_each_device)
+
+    def __call__(self, *args: Any) -> Any:
+        leaves, in_tree = jax.tree.flatten(args)
+        specs = [(tuple(x.shape), str(x.dtype)) for x in leaves]
+        key = hashlib.sha256(
+            repr((self.base_key, self.name, str(in_tree), specs)).encode()
+        ).hexdigest()
+        with self._lock:
+            call = self._calls.get(key)
+            if call is None:
+                call = self._calls[key] = self._load_or_export(key, args, in_tree)
+        return call(*args)
+
+    def _load_or_export(self, key: str, args: Any, in_tree: Any) -> Callable:
+        path = store_dir() / f"{self.name}-{key}.exported"
+        loaded = _read(path)
+        if loaded is None:
+            try:
+                exported, out_tree = self._export(args, in_tree)
+            except Exception as error:  # what export refuses, the jit runs
+                # jax.export refuses some programs the jit runs (a custom call without a
+                # stability guarantee, a host callback); a program it cannot trace fails
+                # the same way in the jit, which then raises it.
+                log.info(
+                    "jaxdqn: %s runs as a plain jit: jax.export refused it (%s)", path.name, error
+                )
+                return self.jitted
+            _write(path, exported, out_tree)
+        else:
+            exported, out_tree = loaded
+        donated = len(jax.tree.leaves(args[0])) if self.donate else 0
+        run = jax.jit(exported.call, donate_argnums=tuple(range(donated)))
+        return lambda *a: jax.tree.unflatten(out_tree, run(*jax.tree.leaves(a)))
+
+    def _export(self, args: Any, in_tree: Any) -> tuple[Any, Any]:
+        """The program over its arguments' leaves (``jax.export`` serializes no custom pytree
+        node without registering it), and its output's tree structure."""
+        fn, out = self.jitted.__wrapped__, {}
+
+        def flat(*leaves):
+            outputs, out["tree"] = jax.tree.flatten(fn(*jax.tree.unflatten(in_tree, leaves)))
+            return outputs
+
+        specs = [jax.ShapeDtypeStruct(x.shape, x.dtype) for x in jax.tree.leaves(args)]
+        exported = jax.export.export(jax.jit(flat))(*specs)
+        return exported, out["tree"]
+
+
+def _read(path: Path) -> tuple[Any, Any] | None:
+    try:
+        with open(path, "rb") as file:
+            blob, out_tree = pickle.load(file)
+        return jax.export.deserialize(blob), out_tree
+    except FileNotFoundError:
+        return None
+    except Exception as error:  # a torn or foreign file: export it again
+        log.warning("jaxdqn: %s could not be read (%s); exporting it again", path, error)
+        return None
+
+
+def _write(path: Path, exported: Any, out_tree: Any) -> None:
+    """Written whole or not at all (a temporary file renamed); a store that cannot be written
+    costs the next process its tracing, nothing else."""
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        temporary = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        with open(temporary, "wb") as file:
+            pickle.dump((exported.serialize(), out_tree), file)
+        os.replace(temporary, path)
+    except OSError as error:
+        log.warning("jaxdqn: could not keep the lowered program in %s (%s)", path, error)
