@@ -54,12 +54,14 @@ from typing import Any
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 
 import _common
 from jaxdqn import presets
 from jaxdqn.config import DQNConfig
 from jaxdqn.dqn import sum_tree
 from jaxdqn.dqn.agent import make_plan
+from jaxdqn.dqn.update import make_optimizer
 from jaxdqn.experiments import minatar
 
 HERE = Path(__file__).resolve().parent
@@ -223,6 +225,47 @@ def network_costs() -> dict[str, dict[str, float]]:
     return rows
 
 
+def optimizer_costs(repeats: int) -> dict[str, dict[str, float]]:
+    """The optimizer's update alone (gradient clipping, Adam, applying it) for one seed's DQN
+    and full Rainbow networks: XLA's count of the bytes it reads and writes, against the
+    least an update can move (the gradient read twice, for its norm and its use; the
+    parameters and both moments read and written: 9 arrays of the parameters' size), and
+    its time (the best of ``repeats`` jitted calls, the state donated). An element costs a
+    few FLOPs here, so the update's time follows its bytes, not the network's FLOPs."""
+    env, env_params = minatar.make_env("breakout")
+    configs = component_configs(8_000, 1_000)
+    rows = {}
+    for name in ("dqn", "full"):
+        config = configs[name]
+        plan = make_plan(config, env, env_params)
+        obs = jnp.zeros((1, *plan.obs_shape), plan.obs_dtype)
+        params = plan.network.init(jax.random.key(0), obs)
+        optimizer = make_optimizer(config)
+
+        def update(grads, state, params, optimizer=optimizer):
+            updates, state = optimizer.update(grads, state, params)
+            return optax.apply_updates(params, updates), state
+
+        state = optimizer.init(params)
+        analysis = jax.jit(update).lower(params, state, params).compile().cost_analysis()
+        analysis = analysis[0] if isinstance(analysis, list) else analysis
+        step = jax.jit(update, donate_argnums=(1, 2))
+        grads, times = jax.tree.map(lambda x: jnp.full_like(x, 1e-3), params), []
+        params, state = step(grads, state, params)
+        for _ in range(repeats):
+            start = time.perf_counter()
+            params, state = jax.block_until_ready(step(grads, state, params))
+            times.append(time.perf_counter() - start)
+        size = 4 * sum(x.size for x in jax.tree.leaves(params))
+        rows[name] = {
+            "params_mb": size / 1e6,
+            "bytes_accessed_mb": float(analysis["bytes accessed"]) / 1e6,
+            "least_bytes_mb": 9 * size / 1e6,
+            "update_ms": 1e3 * min(times),
+        }
+    return rows
+
+
 # -- the sum tree against flashbax's ---------------------------------------------------------
 
 
@@ -364,6 +407,14 @@ def main(argv: list[str] | None = None) -> int:
             f"MFLOP  gradient {row['grad_mflop']:7.2f} MFLOP  forward + gradient "
             f"{row['update_flops_over_dqn']:.2f}× DQN's"
         )
+    print("the optimizer's update alone, one seed (XLA's bytes; best of the repeats):")
+    optimizers = optimizer_costs(args.repeats)
+    for name, row in optimizers.items():
+        print(
+            f"  {name:8s} parameters {row['params_mb']:6.2f} MB  accessed "
+            f"{row['bytes_accessed_mb']:7.2f} MB (least {row['least_bytes_mb']:.2f})  "
+            f"{row['update_ms']:.3f} ms"
+        )
     print(f"sum tree, {TREE_LEAVES:,} leaves, {TREE_BATCH} per call (best of {args.repeats}):")
     trees = time_sum_trees(args.repeats)
     for key, value in trees.items():
@@ -387,7 +438,7 @@ def main(argv: list[str] | None = None) -> int:
     _common.write_json(
         args.json,
         {"machine": info, "args": vars(args), "components": components, "networks": networks,
-         "sum_tree": trees, "dopamine": peer},
+         "optimizers": optimizers, "sum_tree": trees, "dopamine": peer},
     )  # fmt: skip
     return 0
 
