@@ -9,9 +9,9 @@ cache, and every later process with the same key loads it and runs it through
 ``Exported.call``, whose compile the compilation cache then serves.
 
 The key is everything the lowered program depends on: jaxdqn's own source (a digest of every
-module), the versions of the libraries whose code is traced into it, the backend, jaxdqn's
-process settings that change the lowering (the unrolled threefry) and JAX's numerics flags,
-the config, the environment (only one ``jaxdqn.make`` builds from its id and options, with a
+module), the versions of the libraries whose code is traced into it, the platform and kind of
+the device its arguments are on, jaxdqn's process settings that change the lowering (the
+unrolled threefry) and JAX's numerics and PRNG flags, the config, the environment (only one ``jaxdqn.make`` builds from its id and options, with a
 digest of its parameters; any other environment object's code is not known, so its runs
 do not use the store) and the arguments' structure, shapes and dtypes. A run whose program
 comes from the store and one that exports it run the same executable: both call
@@ -45,7 +45,13 @@ FORMAT = 1
 #: Libraries whose code a program can hold (an environment's included).
 LIBRARIES = ("jax", "jaxlib", "flax", "optax", "chex", "numpy", "gymnax", "brax", "mujoco-mjx")
 #: JAX's settings that change what a program computes.
-JAX_FLAGS = ("jax_enable_x64", "jax_default_matmul_precision", "jax_threefry_partitionable")
+JAX_FLAGS = (
+    "jax_enable_x64",
+    "jax_default_matmul_precision",
+    "jax_threefry_partitionable",
+    "jax_default_prng_impl",
+    "jax_numpy_dtype_promotion",
+)
 
 
 def store_dir() -> Path | None:
@@ -85,7 +91,6 @@ def plan_key(config: Any, env_identity: dict[str, Any] | None) -> str | None:
         "format": FORMAT,
         "jaxdqn": source_digest(),
         "libraries": {name: _version(name) for name in LIBRARIES},
-        "backend": [jax.default_backend(), jax.devices()[0].device_kind],
         "jax_flags": {flag: str(getattr(jax.config, flag)) for flag in JAX_FLAGS},
         "unrolled_threefry": bool(prng.status()["unrolled"]),
         "config": repr(config),
@@ -107,22 +112,26 @@ class StoredProgram:
 
     def __call__(self, *args: Any) -> Any:
         leaves, in_tree = jax.tree.flatten(args)
+        # The device the arguments are on: what the program is lowered for (the default
+        # backend may be another, when a run is given other devices).
+        device = next(iter(leaves[0].devices()))
         specs = [(tuple(x.shape), str(x.dtype)) for x in leaves]
+        where = (device.platform, device.device_kind)
         key = hashlib.sha256(
-            repr((self.base_key, self.name, str(in_tree), specs)).encode()
+            repr((self.base_key, self.name, where, str(in_tree), specs)).encode()
         ).hexdigest()
         with self._lock:
             call = self._calls.get(key)
             if call is None:
-                call = self._calls[key] = self._load_or_export(key, args, in_tree)
+                call = self._calls[key] = self._load_or_export(key, args, in_tree, device.platform)
         return call(*args)
 
-    def _load_or_export(self, key: str, args: Any, in_tree: Any) -> Callable:
+    def _load_or_export(self, key: str, args: Any, in_tree: Any, platform: str) -> Callable:
         path = store_dir() / f"{self.name}-{key}.exported"
         loaded = _read(path)
         if loaded is None:
             try:
-                exported, out_tree = self._export(args, in_tree)
+                exported, out_tree = self._export(args, in_tree, platform)
             except Exception as error:  # what export refuses, the jit runs
                 # jax.export refuses some programs the jit runs (a custom call without a
                 # stability guarantee, a host callback); a program it cannot trace fails
@@ -138,7 +147,7 @@ class StoredProgram:
         run = jax.jit(exported.call, donate_argnums=tuple(range(donated)))
         return lambda *a: jax.tree.unflatten(out_tree, run(*jax.tree.leaves(a)))
 
-    def _export(self, args: Any, in_tree: Any) -> tuple[Any, Any]:
+    def _export(self, args: Any, in_tree: Any, platform: str) -> tuple[Any, Any]:
         """The program over its arguments' leaves (``jax.export`` serializes no custom pytree
         node without registering it), and its output's tree structure."""
         fn, out = self.jitted.__wrapped__, {}
@@ -148,7 +157,7 @@ class StoredProgram:
             return outputs
 
         specs = [jax.ShapeDtypeStruct(x.shape, x.dtype) for x in jax.tree.leaves(args)]
-        exported = jax.export.export(jax.jit(flat))(*specs)
+        exported = jax.export.export(jax.jit(flat), platforms=[platform])(*specs)
         return exported, out["tree"]
 
 
