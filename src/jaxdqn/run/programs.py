@@ -72,6 +72,7 @@ def source_digest() -> str:
     return digest.hexdigest()
 
 
+@functools.cache
 def _version(name: str) -> str:
     try:
         return metadata.version(name)
@@ -107,7 +108,7 @@ class StoredProgram:
 
     def __init__(self, jitted: Callable, name: str, base_key: str, donate: bool):
         self.jitted, self.name, self.base_key, self.donate = jitted, name, base_key, donate
-        self._calls: dict[str, Callable] = {}
+        self._calls: dict[tuple, Callable] = {}
         self._lock = threading.Lock()  # each device's thread calls it (devices.on_each_device)
 
     def __call__(self, *args: Any) -> Any:
@@ -115,18 +116,23 @@ class StoredProgram:
         # The device the arguments are on: what the program is lowered for (the default
         # backend may be another, when a run is given other devices).
         device = next(iter(leaves[0].devices()))
-        specs = [(tuple(x.shape), str(x.dtype)) for x in leaves]
-        where = (device.platform, device.device_kind)
-        key = hashlib.sha256(
-            repr((self.base_key, self.name, where, str(in_tree), specs)).encode()
-        ).hexdigest()
+        signature = (
+            device.platform,
+            device.device_kind,
+            in_tree,
+            tuple((x.shape, x.dtype) for x in leaves),
+        )
         with self._lock:
-            call = self._calls.get(key)
+            call = self._calls.get(signature)
             if call is None:
-                call = self._calls[key] = self._load_or_export(key, args, in_tree, device.platform)
-        return call(*args)
+                call = self._calls[signature] = self._load_or_export(signature, args, in_tree)
+        return call(leaves)
 
-    def _load_or_export(self, key: str, args: Any, in_tree: Any, platform: str) -> Callable:
+    def _load_or_export(self, signature: tuple, args: Any, in_tree: Any) -> Callable:
+        """``leaves -> output`` for one argument signature (once per process)."""
+        platform, kind, _, specs = signature
+        text = repr((self.base_key, self.name, platform, kind, str(in_tree), specs))
+        key = hashlib.sha256(text.encode()).hexdigest()
         path = store_dir() / f"{self.name}-{key}.exported"
         loaded = _read(path)
         if loaded is None:
@@ -139,13 +145,13 @@ class StoredProgram:
                 log.info(
                     "jaxdqn: %s runs as a plain jit: jax.export refused it (%s)", path.name, error
                 )
-                return self.jitted
+                return lambda leaves: self.jitted(*jax.tree.unflatten(in_tree, leaves))
             _write(path, exported, out_tree)
         else:
             exported, out_tree = loaded
         donated = len(jax.tree.leaves(args[0])) if self.donate else 0
         run = jax.jit(exported.call, donate_argnums=tuple(range(donated)))
-        return lambda *a: jax.tree.unflatten(out_tree, run(*jax.tree.leaves(a)))
+        return lambda leaves: jax.tree.unflatten(out_tree, run(*leaves))
 
     def _export(self, args: Any, in_tree: Any, platform: str) -> tuple[Any, Any]:
         """The program over its arguments' leaves (``jax.export`` serializes no custom pytree
