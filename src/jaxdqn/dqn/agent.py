@@ -10,6 +10,7 @@ schedule decisions stay real branches under ``vmap``.
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from typing import Any, NamedTuple
 
 import chex
@@ -414,15 +415,27 @@ def train_step(
     target. Returns the state, the loss and the mean Q (``nan`` where no update ran)."""
     state = store(plan, state, t, action, step)
     # Schedule decisions depend on t alone: real branches under vmap.
-    state, loss, q_mean = jax.lax.cond(
+    state, loss, q_mean = _when(
         should_learn(plan, t),
-        lambda s: learn(plan, s, step_keys(plan, s.seed, t).learn, t),
-        lambda s: (s, jnp.float32(jnp.nan), jnp.float32(jnp.nan)),
-        state,
+        lambda carry: learn(plan, carry[0], step_keys(plan, carry[0].seed, t).learn, t),
+        (state, jnp.float32(jnp.nan), jnp.float32(jnp.nan)),
     )
     if plan.config.target_network:
-        state = jax.lax.cond(should_update_target(plan, t), update_target, lambda s: s, state)
+        state = _when(should_update_target(plan, t), update_target, state)
     return state, loss, q_mean
+
+
+def _when(pred: jax.Array, fn: Callable[[Any], Any], operand: Any) -> Any:
+    """``fn(operand)`` where the unbatched ``pred`` holds, else ``operand`` (``fn`` returns
+    its structure). A ``while_loop`` of zero or one trip, not a ``lax.cond``: XLA updates a
+    loop's carry in place, where a ``cond`` copied what passes through its untaken branch
+    (Rainbow's optimizer state, 9 MB a seed, on every step: docs/benchmarks.md#rainbow). The
+    same operations run, so the numbers are the same bit for bit."""
+
+    def body(carry):
+        return jnp.bool_(False), fn(carry[1])
+
+    return jax.lax.while_loop(lambda carry: carry[0], body, (pred, operand))[1]
 
 
 def _select(pred: jax.Array, on_true: Any, on_false: Any) -> Any:
@@ -469,5 +482,5 @@ def iteration(plan: Plan, state: SeedState, t: jax.Array) -> tuple[SeedState, St
             returns = greedy_returns(plan, s.params, s.env_params, key_eval, c.eval_episodes)
             return s.replace(eval_returns=s.eval_returns.at[index].set(returns))
 
-        state = jax.lax.cond((t + 1) % plan.eval_every == 0, evaluate_now, lambda s: s, state)
+        state = _when((t + 1) % plan.eval_every == 0, evaluate_now, state)
     return state, log
