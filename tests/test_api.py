@@ -3,6 +3,9 @@ chunking, interrupt-and-resume, memory refusal."""
 
 from __future__ import annotations
 
+import json
+import shutil
+
 import jax
 import numpy as np
 import pytest
@@ -145,6 +148,15 @@ def test_interrupt_then_resume_equals_uninterrupted(batch16, tmp_path):
             checkpoint_dir=tmp_path,
             callback=stop_after_two_chunks,
         )
+    # The time trained before the interrupt is kept: the resumed result's wall time holds it.
+    latest = json.loads((tmp_path / "latest.json").read_text())
+    saved = tmp_path / latest["checkpoint"] / "history.npz"
+    with np.load(saved) as npz:
+        before, history = float(npz["wall_time_s"]), dict(npz)
+    unrecorded = tmp_path.parent / f"{tmp_path.name}-unrecorded"
+    shutil.copytree(tmp_path, unrecorded)
+    np.savez(unrecorded / latest["checkpoint"] / "history.npz",
+             **{k: v for k, v in history.items() if k != "wall_time_s"})  # fmt: skip
     resumed = jaxdqn.train(
         DET,
         Chain(),
@@ -156,6 +168,12 @@ def test_interrupt_then_resume_equals_uninterrupted(batch16, tmp_path):
     )
     for i in (0, 7, 15):
         assert_same_run(batch16, i, resumed, i)
+    assert 0 < before < resumed.wall_time
+    # A checkpoint that did not record it: the run's training time is not known.
+    options = {"seeds": 16, "progress": False, "chunk_steps": 100, "resume": True}
+    old = jaxdqn.train(DET, Chain(), checkpoint_dir=unrecorded, **options)
+    assert_same_run(resumed, 3, old, 3)
+    assert np.isnan(old.wall_time)
     with pytest.raises(ValueError, match=r"another run \(DQNConfig gamma: .* there, 0\.5 now\)"):
         jaxdqn.train(
             DET.replace(gamma=0.5),

@@ -117,6 +117,9 @@ class History:
         self.returns: list[list[np.ndarray]] = [[] for _ in range(num_seeds)]
         self.lengths: list[list[np.ndarray]] = [[] for _ in range(num_seeds)]
         self.end_steps: list[list[np.ndarray]] = [[] for _ in range(num_seeds)]
+        #: Seconds of training this run has had, earlier processes included (a resumed run
+        #: adds its own to the checkpoint's; ``nan`` when a checkpoint did not record it).
+        self.wall_time = 0.0
 
     def add(self, logs: StepLog, t0: int) -> None:
         """``logs`` leaves ``[S, L, ...]`` for iterations ``t0 .. t0 + L - 1``."""
@@ -154,6 +157,7 @@ class History:
             flat = [np.concatenate(c) if c else np.zeros(0) for c in lists]
             out[f"{kind}_sizes"] = np.asarray([f.size for f in flat])
             out[f"{kind}_values"] = np.concatenate(flat) if flat else np.zeros(0)
+        out["wall_time_s"] = np.float64(self.wall_time)
         return out
 
     def restore(self, data: dict[str, np.ndarray]) -> None:
@@ -166,6 +170,10 @@ class History:
             sizes = data[f"{kind}_sizes"]
             values = np.split(data[f"{kind}_values"], np.cumsum(sizes)[:-1])
             setattr(self, kind, [[v] for v in values])
+        wall = np.asarray(data.get("wall_time_s", np.nan), np.float64)
+        if wall.shape != () or not (np.isnan(wall) or 0 <= wall < np.inf):
+            raise ValueError(f"checkpoint history: wall_time_s is {wall!r}, not a duration")
+        self.wall_time = float(wall)
 
     def padded(self, kind: str, dtype: Any) -> np.ndarray:
         lists = [np.concatenate(c) if c else np.zeros(0) for c in getattr(self, kind)]

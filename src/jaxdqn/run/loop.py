@@ -99,7 +99,8 @@ def run(driver: Driver, options: RunOptions) -> TrainResult:
             options.progress and jax.process_index() == 0,
             start_step=t * num_envs,
         )
-        wall_start = time.perf_counter()
+        # Training time: a resumed run's earlier processes' (from the checkpoint) and this one's.
+        wall_before, wall_start = history.wall_time, time.perf_counter()
         bar.compiling()
         reached = t
         try:
@@ -130,6 +131,7 @@ def run(driver: Driver, options: RunOptions) -> TrainResult:
                         tensorboard.write(history, log_steps(history, config), t1)
                     bar.update(t1 * num_envs, history.recent_return(), num_diverged)
                     if driver.checkpoints:
+                        history.wall_time = wall_before + time.perf_counter() - wall_start
                         driver.save(t1, history)
                     reached = t1
                     if interrupted:
@@ -149,7 +151,7 @@ def run(driver: Driver, options: RunOptions) -> TrainResult:
             raise
         finally:
             bar.close()
-        wall_time = time.perf_counter() - wall_start
+        wall_time = wall_before + time.perf_counter() - wall_start
         final = driver.finish()
         if tensorboard is not None and jax.process_index() == 0:
             eval_steps = (np.arange(plan.num_evals) + 1) * plan.eval_every * num_envs
