@@ -426,11 +426,9 @@ def train_step(
 
 
 def _when(pred: jax.Array, fn: Callable[[Any], Any], operand: Any) -> Any:
-    """``fn(operand)`` where the unbatched ``pred`` holds, else ``operand`` (``fn`` returns
-    its structure). A ``while_loop`` of zero or one trip, not a ``lax.cond``: XLA updates a
-    loop's carry in place, where a ``cond`` copied what passes through its untaken branch
-    (Rainbow's optimizer state, 9 MB a seed, on every step: docs/benchmarks.md#rainbow). The
-    same operations run, so the numbers are the same bit for bit."""
+    """``fn(operand)`` where the unbatched ``pred`` holds, else ``operand``. A zero-or-one-trip
+    ``while_loop``: its carry is updated in place, where a ``lax.cond`` copied what passed
+    through the untaken branch (docs/design.md#an-unbatched-step-counter)."""
 
     def body(carry):
         return jnp.bool_(False), fn(carry[1])
