@@ -30,6 +30,8 @@ Sections:
     python benchmarks/train_throughput.py --quick           # a smoke run, about a minute
     python benchmarks/train_throughput.py --seeds 64 1024   # choose the seed counts
     python benchmarks/train_throughput.py --peers           # also rejax (creates a venv)
+    python benchmarks/train_throughput.py --seeds 64 --envs Tank-v0 --train-freqs 1 \
+        --group-sizes --rounds 5                            # the ratio on a noisy machine
     python benchmarks/train_throughput.py --json t.json     # also write the numbers
 """
 
@@ -39,6 +41,7 @@ import argparse
 import json
 import math
 import os
+import statistics
 import subprocess
 import sys
 import textwrap
@@ -483,6 +486,12 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--group-seeds", type=int, default=64, help="seeds of the G section")
     parser.add_argument("--group-steps", type=int, default=2_000, help="steps/seed, G section")
     parser.add_argument("--no-learner", action="store_true", help="skip the learner ceiling")
+    parser.add_argument(
+        "--rounds",
+        type=int,
+        default=1,
+        help="measure each setting and its ceiling this many times in turn (medians)",
+    )
     parser.add_argument("--peers", action="store_true", help="also run rejax (own venv)")
     parser.add_argument("--peers-seeds", type=int, nargs="+", default=[1, 8, 64])
     parser.add_argument(
@@ -508,7 +517,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def parse_args(argv: list[str] | None) -> argparse.Namespace:
-    args = build_parser().parse_args(argv)
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if args.rounds < 1:
+        parser.error(f"--rounds must be at least 1, not {args.rounds}")
     if args.quick:
         args.seeds, args.envs, args.train_freqs = [1, 8], ["Tank-v0"], [1]
         args.steps_per_seed, args.group_sizes, args.group_seeds = 2_000, [4, 8], 16
@@ -525,11 +537,25 @@ def peer_steps(args: argparse.Namespace, name: str, seeds: int) -> int:
     return max(steps_for(args, seeds), 6_000) if name == "rejax" else steps_for(args, seeds)
 
 
+def median_row(rounds: list[Row]) -> Row:
+    """One row from rounds of the same setting: each rate and ratio the rounds' median (the
+    ratio's median is over the rounds' own ratios, each from a training and the ceiling
+    measured right after it)."""
+    medians = {
+        name: statistics.median(getattr(r, name) for r in rounds)
+        for name in ("steps_per_s", "steps_per_cpu_s", "cpu_percent", "learner_updates_per_s",
+                     "learner_steps_per_s", "learner_steps_per_cpu_s", "ratio", "cpu_ratio")
+    }  # fmt: skip
+    return Row(**{**asdict(rounds[0]), **medians})
+
+
 class Measurements:
     """The rows measured so far; a setting measured once (in another section) is reused."""
 
-    def __init__(self, learner: bool):
+    def __init__(self, learner: bool, rounds: int = 1):
         self.learner = learner  # add the learner-only ceiling to every row
+        # Training and its ceiling measured this many times in turn; the row holds medians.
+        self.rounds = rounds
         self.rows: list[Row] = []
         self._measured: dict[tuple, Row] = {}
 
@@ -548,9 +574,21 @@ class Measurements:
         if key in self._measured:
             row = Row(**{**asdict(self._measured[key]), "section": section})
         else:
-            row, config, plan = run_training(section, env_name, seeds, tf, group, steps, setting)
-            if self.learner:
-                add_ceiling(row, config, plan)
+            rounds = []
+            for _ in range(self.rounds):
+                row, config, plan = run_training(
+                    section, env_name, seeds, tf, group, steps, setting
+                )
+                if self.learner:
+                    add_ceiling(row, config, plan)
+                rounds.append(row)
+            row = median_row(rounds)
+            if len(rounds) > 1:
+                print(
+                    f"  {len(rounds)} rounds, training then its ceiling: ratios "
+                    + ", ".join(f"{r.ratio:.2f}" for r in rounds)
+                    + f"; env-steps/s {', '.join(f'{r.steps_per_s:,.0f}' for r in rounds)}"
+                )
             self._measured[key] = row
         print_rows([row])
         sys.stdout.flush()
@@ -662,7 +700,7 @@ def main(argv: list[str] | None = None) -> int:
         "ceiling, both in env-steps/s."
     )
     print(flush=True)
-    measurements = Measurements(learner=not args.no_learner)
+    measurements = Measurements(learner=not args.no_learner, rounds=args.rounds)
     seeds_section(measurements, args)
     if args.group_sizes:
         group_size_section(measurements, args)
