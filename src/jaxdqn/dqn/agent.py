@@ -427,7 +427,7 @@ def train_step(
 
 def _when(pred: jax.Array, fn: Callable[[Any], Any], operand: Any) -> Any:
     """``fn(operand)`` where the unbatched ``pred`` holds, else ``operand``. A zero-or-one-trip
-    ``while_loop``: its carry is updated in place, where a ``lax.cond`` copied what passed
+    ``while_loop``: its carry is updated in place, where a ``lax.cond`` copies what passes
     through the untaken branch (docs/design.md#an-unbatched-step-counter)."""
 
     def body(carry):
