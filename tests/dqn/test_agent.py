@@ -171,3 +171,26 @@ def test_the_default_warm_up_is_sb3s_uniform_random_actions():
     saved = jaxdqn.DQNConfig().to_dict()
     del saved["random_warmup"]  # a run saved before the field existed trained without it
     assert not jaxdqn.DQNConfig.from_dict(saved).random_warmup
+
+
+def test_a_schedule_branch_runs_only_when_its_unbatched_predicate_holds():
+    """``agent._when`` under ``vmap`` (the seeds batched, the predicate not): the branch runs
+    for every seed when it holds and not at all when it does not (a ``select`` would run it
+    every step), and each seed gets its own result."""
+    calls = []
+
+    def branch(x):
+        jax.debug.callback(lambda: calls.append(1))
+        return x * 2.0 + 1.0
+
+    def step(x, t):
+        return learner._when(t % 3 == 0, branch, x)
+
+    run = jax.jit(jax.vmap(step, in_axes=(0, None)))
+    seeds = jnp.arange(4.0)
+    np.testing.assert_array_equal(run(seeds, jnp.int32(1)), seeds)
+    jax.effects_barrier()
+    assert calls == []
+    np.testing.assert_array_equal(run(seeds, jnp.int32(3)), seeds * 2.0 + 1.0)
+    jax.effects_barrier()
+    assert calls  # ran (once per call or per seed, as vmap of the callback lays it out)
