@@ -1,7 +1,8 @@
 """The MinAtar step-size sweep: one tiny Freeway sweep (five α, one seed, one compilation)
 gives the promised files and the original's 2,501-frame terminal; a resume loads the kept
 α and trains only the missing ones; other --seeds on resume are refused; a sweep the
-memory check refuses runs one α per call."""
+memory check refuses runs one α per call; more seeds over a finished sweep train only the
+new ones, checked against the replaced run bit for bit."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ import pytest
 
 import jaxdqn
 from jaxdqn.experiments import minatar, minatar_sweep, run_experiment
-from jaxdqn.io.results import TrainResult
+from jaxdqn.io.results import TrainResult, same_bits
 from jaxdqn.io.rundir import OutputError
 
 # An experiment (or benchmark) run end to end: in the slow part of the suite, which CI runs.
@@ -118,6 +119,49 @@ def test_a_resume_loads_the_kept_alphas_and_trains_the_missing_ones(freeway, tmp
             "minatar-sweep", out, seeds=2, scale="tiny", progress=False, game="freeway",
             resume=True,
         )  # fmt: skip
+
+
+def test_more_seeds_over_a_finished_sweep_train_only_the_new_ones_checked_bit_for_bit(
+    tmp_path, monkeypatch
+):
+    """``--overwrite --seeds 3`` over a finished 2-seed sweep trains seeds 1 and 2: seed 1
+    repeats the replaced run bit for bit, so seed 0 is reused. Where the repeat fails, every
+    seed trains again, and seeds trained again equal the reused ones (the premise)."""
+    pytest.importorskip("gymnax")
+    out = tmp_path / "freeway"
+    run = dict(scale="tiny", progress=False, game="freeway")
+    run_experiment("minatar-sweep", out, seeds=2, **run)
+    two = {k: TrainResult.load(out / "runs" / f"log2_alpha{k}") for k in ALPHAS}
+    trained: list = []
+    real_sweep = jaxdqn.sweep
+
+    def counted(config, env, seeds, **kwargs):
+        trained.append(list(seeds))
+        return real_sweep(config, env, seeds, **kwargs)
+
+    monkeypatch.setattr(jaxdqn, "sweep", counted)
+    run_experiment("minatar-sweep", out, seeds=3, overwrite=True, **run)
+    assert trained == [[1, 2]]
+    record = json.loads((out / "experiment.json").read_text())
+    assert record["seeds"] == 3
+    assert record["reused"]["log2_alpha-12"] == {"seeds": [0], "checked_seed": 1, "repeated": True}
+    three = {k: TrainResult.load(out / "runs" / f"log2_alpha{k}") for k in ALPHAS}
+    for k in ALPHAS:
+        assert three[k].seeds.tolist() == [0, 1, 2]
+        assert same_bits(three[k].select(np.array([0, 1])), two[k])
+    assert sorted(pd.read_csv(out / "per_seed.csv")["seed"].unique()) == [0, 1, 2]
+    assert not (out / "checkpoint").exists()
+
+    trained.clear()  # a repeat that fails: nothing of the replaced sweep is used
+    monkeypatch.setattr(minatar_sweep, "_same_seed", lambda old, new: False)
+    run_experiment("minatar-sweep", out, seeds=4, overwrite=True, **run)
+    assert trained == [[2, 3], [0, 1]]
+    record = json.loads((out / "experiment.json").read_text())
+    assert record["reused"]["log2_alpha-9"] == {"seeds": [], "checked_seed": 2, "repeated": False}
+    for k in ALPHAS:
+        four = TrainResult.load(out / "runs" / f"log2_alpha{k}")
+        assert four.seeds.tolist() == [0, 1, 2, 3]
+        assert same_bits(four.select(np.arange(3)), three[k])  # trained again: the same bits
 
 
 def test_a_sweep_the_memory_check_refuses_runs_one_alpha_per_call(freeway, tmp_path, monkeypatch):

@@ -128,3 +128,29 @@ def test_select_refuses_a_selection_load_would_refuse(saved, tmp_path):
             result.select(rows)
     one = result.select(slice(0, 1)).save(tmp_path / "one")
     assert TrainResult.load(one).num_seeds == 1
+
+
+def test_concatenate_rejoins_selected_seeds_and_refuses_other_settings(saved):
+    """Seeds trained apart join into the run that trained them together: every per-seed array
+    and parameter equal (episode padding widened); a seed twice or another config refused."""
+    import dataclasses
+
+    import jax
+
+    whole = TrainResult.load(saved)
+    parts = [whole.select(np.array([0])), whole.select(np.array([1]))]
+    joined = TrainResult.concatenate(parts)
+    for name in results._ARRAY_FIELDS:
+        np.testing.assert_array_equal(getattr(joined, name), getattr(whole, name), err_msg=name)
+    assert jax.tree.structure(joined.params) == jax.tree.structure(whole.params)
+    for a, b in zip(jax.tree.leaves(joined.params), jax.tree.leaves(whole.params), strict=True):
+        np.testing.assert_array_equal(a, b)
+    assert joined.wall_time == pytest.approx(2 * whole.wall_time)
+    assert TrainResult.concatenate(parts[::-1]).seeds.tolist() == whole.seeds[::-1].tolist()
+    with pytest.raises(ValueError, match="a seed is in two results"):
+        TrainResult.concatenate([whole, parts[0]])
+    other = dataclasses.replace(
+        parts[1], config=dataclasses.replace(whole.config, learning_rate=0.5)
+    )
+    with pytest.raises(ValueError, match="result 1 differs from result 0 in config"):
+        TrainResult.concatenate([parts[0], other])

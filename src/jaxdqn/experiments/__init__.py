@@ -110,7 +110,11 @@ def run_experiment(
     try:
         if output.resume:
             check_same_experiment(output.work, described)
-        outputs = Outputs(output.work, tensorboard=tensorboard)
+        outputs = Outputs(
+            output.work,
+            tensorboard=tensorboard,
+            replaces=output.target if output.staged else None,
+        )
         outputs.describe(described, resume=output.resume)
         module.run(outputs, seeds=seeds, scale=scale, progress=progress, **options)
         left = output.commit()

@@ -25,9 +25,11 @@ import pandas as pd
 import jaxdqn
 from jaxdqn import plots
 from jaxdqn.config import DQNConfig
+from jaxdqn.envs import record as env_record
 from jaxdqn.experiments import minatar
 from jaxdqn.experiments.outputs import Outputs
 from jaxdqn.experiments.rollout import config_changes
+from jaxdqn.io.results import TrainResult, same_bits, trees_equal
 from jaxdqn.io.rundir import atomic_write, record
 
 #: Seeds per α: ``minatar.comparison`` gives an interval from 5 seeds (a bootstrap of fewer
@@ -153,10 +155,20 @@ def _train_all(
     out: Outputs, config: DQNConfig, game: str, overrides: dict, seeds: int, progress: bool
 ) -> dict[int, object]:
     """Every α's result: kept sub-runs loaded, the others trained in one ``jaxdqn.sweep``
-    call where memory allows (its check refuses before compiling), else one call per α."""
+    call where memory allows (its check refuses before compiling), else one call per α.
+
+    Where this sweep replaces a finished one (``--overwrite``) whose sub-runs hold seeds
+    ``0 .. m-1`` of the same setting and fewer than ``seeds``, only seeds ``m-1 ..`` train:
+    seed ``m-1`` again, to check that it repeats the replaced run bit for bit (a seed's bits
+    do not depend on its batch), then the two are joined; if it does not repeat (another
+    CPU, another version), seeds ``0 .. m-2`` train too and nothing old is used."""
     kept = [k for k in LOG2_ALPHAS if (out.dir / "runs" / run_name(k) / "manifest.json").exists()]
     results = {k: out.train_run(run_name(k), _not_kept) for k in kept}
     missing = [k for k in LOG2_ALPHAS if k not in kept]
+    previous = _reusable(out, config, game, overrides, seeds, missing)
+    if previous:
+        results |= _extend(out, config, game, overrides, seeds, previous, progress)
+        missing = [k for k in missing if k not in previous]
     if len(missing) > 1:
         try:
             results |= _sweep(out, config, game, overrides, seeds, missing, progress)
@@ -172,6 +184,96 @@ def _not_kept():
     raise AssertionError("a kept sub-run is loaded, never trained")
 
 
+def _reusable(
+    out: Outputs, config: DQNConfig, game: str, overrides: dict, seeds: int, missing: list[int]
+) -> dict[int, TrainResult]:
+    """The replaced sweep's sub-runs of ``missing`` that this one can extend: all or none,
+    each of this setting (config, environment and its parameters) over one count ``m`` of
+    seeds ``0 .. m-1``, ``2 <= m < seeds``."""
+    if out.replaces is None or not missing:
+        return {}
+    env, params = minatar.make_env(game, **overrides)
+    env_id = f"gymnax:{minatar.GAMES[game]}"
+    record, state = env_record.describe(env_id, env, params)
+    found = {}
+    for k in missing:
+        directory = out.replaces / "runs" / run_name(k)
+        if not (directory / "manifest.json").is_file():
+            return {}
+        try:
+            old = TrainResult.load(directory)
+        except ValueError:
+            return {}
+        same = (
+            old.config.to_dict() == config.replace(learning_rate=2.0**k).to_dict()
+            and old.env == record
+            and trees_equal(old.env_params, state)
+            and old.seeds.tolist() == list(range(old.num_seeds))
+            and 2 <= old.num_seeds < seeds
+        )
+        if not same:
+            return {}
+        found[k] = old
+    if len({r.num_seeds for r in found.values()}) != 1:
+        return {}
+    return found
+
+
+def _extend(
+    out: Outputs,
+    config: DQNConfig,
+    game: str,
+    overrides: dict,
+    seeds: int,
+    previous: dict[int, TrainResult],
+    progress: bool,
+) -> dict[int, TrainResult]:
+    """Seeds ``m-1 .. seeds-1`` of ``previous``'s α trained and joined to its seeds
+    ``0 .. m-2`` (``_train_all``); experiment.json records what was reused and checked."""
+    alphas = sorted(previous, reverse=True)
+    m = next(iter(previous.values())).num_seeds
+    name = _checkpoint_name(alphas, list(range(m - 1, seeds)))
+    new = _sweep_results(out, config, game, overrides, list(range(m - 1, seeds)), alphas, name,
+                         progress)  # fmt: skip
+    repeats = all(_same_seed(previous[k], new[k]) for k in alphas)
+    if repeats:
+        joined = {k: TrainResult.concatenate([previous[k], new[k].select(slice(1, None))])
+                  for k in alphas}  # fmt: skip
+    else:
+        print(
+            f"jaxdqn: seed {m - 1} trained again differs from the replaced sweep's (another "
+            f"CPU or version?): seeds 0..{m - 2} train too, nothing of the replaced sweep is used"
+        )
+        rest_name = _checkpoint_name(alphas, list(range(m - 1)))
+        rest = _sweep_results(out, config, game, overrides, list(range(m - 1)), alphas,
+                              rest_name, progress)  # fmt: skip
+        joined = {k: TrainResult.concatenate([rest[k], new[k]]) for k in alphas}
+    saved = {k: out.train_run(run_name(k), lambda k=k: joined[k]) for k in alphas}
+    if out.record is not None:
+        out.record["reused"] = {
+            run_name(k): {"seeds": list(range(m - 1)) if repeats else [],
+                          "checked_seed": m - 1, "repeated": repeats}
+            for k in alphas
+        }  # fmt: skip
+        out.write_json("experiment.json", out.record, with_versions=True)
+    for used in {name, *([] if repeats else [rest_name])}:
+        out.remove_checkpoint(used)
+    _remove_empty_checkpoint_folder(out)
+    return saved
+
+
+def _same_seed(old: TrainResult, new: TrainResult) -> bool:
+    """Whether ``old``'s last seed and ``new``'s first (the same seed) hold the same bits."""
+    return same_bits(old.select(np.array([old.num_seeds - 1])), new.select(np.array([0])))
+
+
+def _checkpoint_name(log2_alphas: list[int], seeds: int | list[int]) -> str:
+    """A folder named for the α (and the seeds, where not ``0 .. n-1``) of one sweep call:
+    a resume with another set never meets another call's checkpoint."""
+    name = "checkpoint/alphas" + "_".join(str(-k) for k in log2_alphas)
+    return name if isinstance(seeds, int) else f"{name}_seeds{seeds[0]}-{seeds[-1]}"
+
+
 def _sweep(
     out: Outputs,
     config: DQNConfig,
@@ -181,10 +283,28 @@ def _sweep(
     log2_alphas: list[int],
     progress: bool,
 ) -> dict[int, object]:
-    """``jaxdqn.sweep`` over ``log2_alphas``, checkpointed in a folder named for them (a
-    resume with another set of α never meets another call's checkpoint); the folder is
-    removed once every result is saved."""
-    name = "checkpoint/alphas" + "_".join(str(-k) for k in log2_alphas)
+    """``jaxdqn.sweep`` over ``log2_alphas``, each α saved as its sub-run; the checkpoint
+    folder is removed once every result is saved."""
+    name = _checkpoint_name(log2_alphas, seeds)
+    by_alpha = _sweep_results(out, config, game, overrides, seeds, log2_alphas, name, progress)
+    saved = {k: out.train_run(run_name(k), lambda k=k: by_alpha[k]) for k in log2_alphas}
+    out.remove_checkpoint(name)  # once every result is saved
+    _remove_empty_checkpoint_folder(out)
+    return saved
+
+
+def _sweep_results(
+    out: Outputs,
+    config: DQNConfig,
+    game: str,
+    overrides: dict,
+    seeds: int | list[int],
+    log2_alphas: list[int],
+    name: str,
+    progress: bool,
+) -> dict[int, TrainResult]:
+    """``jaxdqn.sweep`` over ``log2_alphas`` checkpointed in ``out.dir/name`` (resumed from
+    it where it holds one), by α; nothing saved."""
     checkpoint = out.dir / name
     record(out.dir, ["checkpoint/"])
     found = jaxdqn.sweep(
@@ -196,12 +316,12 @@ def _sweep(
         checkpoint_dir=checkpoint,
         resume=(checkpoint / "latest.json").exists(),
     )
-    by_alpha = {round(math.log2(setting["learning_rate"])): r for setting, r in found}
-    saved = {k: out.train_run(run_name(k), lambda k=k: by_alpha[k]) for k in log2_alphas}
-    out.remove_checkpoint(name)  # once every result is saved
+    return {round(math.log2(setting["learning_rate"])): r for setting, r in found}
+
+
+def _remove_empty_checkpoint_folder(out: Outputs) -> None:
     if (out.dir / "checkpoint").is_dir() and not any((out.dir / "checkpoint").iterdir()):
         (out.dir / "checkpoint").rmdir()
-    return saved
 
 
 def _per_seed(log2_alpha: int, result, time_limit: int) -> pd.DataFrame:

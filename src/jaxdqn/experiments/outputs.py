@@ -25,10 +25,18 @@ class Outputs:
     """An experiment's output directory. Every write is atomic (temporary file + rename) and
     recorded as jaxdqn's (``io/rundir.py``), so a replacement deletes only what was written."""
 
-    def __init__(self, directory: str | Path, tensorboard: str | Path | None = None):
+    def __init__(
+        self,
+        directory: str | Path,
+        tensorboard: str | Path | None = None,
+        replaces: str | Path | None = None,
+    ):
         self.dir = Path(directory)
         self.dir.mkdir(parents=True, exist_ok=True)
         self.tensorboard = None if tensorboard is None else Path(tensorboard)
+        #: The experiment this one is written to replace (``--overwrite``), while it stands:
+        #: an experiment may read its finished sub-runs (only ``minatar-sweep`` does).
+        self.replaces = None if replaces is None else Path(replaces)
         self.record: dict[str, Any] | None = None  # experiment.json, once ``describe`` wrote it
         self._tensorboard_run: Path | None = None
 

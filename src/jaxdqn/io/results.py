@@ -132,6 +132,64 @@ class TrainResult:
             out.config = config
         return out
 
+    @classmethod
+    def concatenate(cls, parts: list[TrainResult]) -> TrainResult:
+        """One result holding the seed rows of ``parts`` in order: more seeds for a finished
+        run, trained apart (a seed's bits do not depend on its batch or device count).
+
+        The parts must be runs of one setting: the same environment record and parameters,
+        the same ``DQNConfig``, the same log and evaluation steps, the same sweepable fields,
+        no seed twice; anything else is refused naming what differs. ``wall_time`` is the
+        parts' sum (the training time that produced these seeds; ``nan`` if one is unknown).
+        """
+        import jax
+
+        if not parts:
+            raise ValueError("concatenate: no results given")
+        first = parts[0]
+        for i, part in enumerate(parts[1:], start=1):
+            differs = [
+                name
+                for name, same in (
+                    ("env_id", part.env_id == first.env_id),
+                    ("config", part.config.to_dict() == first.config.to_dict()),
+                    ("env", part.env == first.env),
+                    ("env_params", trees_equal(part.env_params, first.env_params)),
+                    ("log_steps", np.array_equal(part.log_steps, first.log_steps)),
+                    ("eval_steps", np.array_equal(part.eval_steps, first.eval_steps)),
+                    ("hyperparams", sorted(part.hyperparams) == sorted(first.hyperparams)),
+                    ("params", _same_structure(part.params, first.params)),
+                )
+                if not same
+            ]
+            if differs:
+                raise ValueError(
+                    f"concatenate: result {i} differs from result 0 in {', '.join(differs)}; "
+                    "only runs of one setting are joined"
+                )
+        seeds = np.concatenate([np.asarray(p.seeds) for p in parts])
+        if np.unique(seeds).size != seeds.size:
+            raise ValueError(f"concatenate: a seed is in two results (seeds {seeds.tolist()})")
+        width = max(p.episode_returns.shape[1] for p in parts)
+        changes = {}
+        for name in _ARRAY_FIELDS:
+            if name in _SHARED_ARRAYS:
+                continue
+            rows = [np.asarray(getattr(p, name)) for p in parts]
+            if name in _EPISODE_PADDING:
+                rows = [_pad_columns(r, width, _EPISODE_PADDING[name]) for r in rows]
+            changes[name] = np.concatenate(rows)
+        changes["params"] = jax.tree.map(
+            lambda *leaves: np.concatenate([np.asarray(x) for x in leaves]),
+            *[p.params for p in parts],
+        )
+        changes["hyperparams"] = {
+            k: np.concatenate([np.asarray(p.hyperparams[k]) for p in parts])
+            for k in first.hyperparams
+        }
+        changes["wall_time"] = float(sum(p.wall_time for p in parts))
+        return dataclasses.replace(first, **changes)
+
     # -- saving and loading --------------------------------------------------------------
 
     def save(
@@ -454,3 +512,57 @@ def library_versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             versions[package] = "not installed"
     return versions
+
+
+# The value that pads each episode array after a seed's last finished episode.
+_EPISODE_PADDING = {
+    "episode_returns": np.nan,
+    "episode_lengths": -1,
+    "episode_end_steps": -1,
+}
+
+
+def _pad_columns(array: np.ndarray, width: int, value: Any) -> np.ndarray:
+    """``array`` ``[S, m]`` widened to ``[S, width]`` with ``value``."""
+    extra = width - array.shape[1]
+    if not extra:
+        return array
+    return np.concatenate([array, np.full((array.shape[0], extra), value, array.dtype)], axis=1)
+
+
+def _same_structure(a: Any, b: Any) -> bool:
+    """Whether two parameter trees have one structure and each leaf one shape past the seeds."""
+    import jax
+
+    leaves_a, tree_a = jax.tree.flatten(a)
+    leaves_b, tree_b = jax.tree.flatten(b)
+    return tree_a == tree_b and all(
+        np.shape(x)[1:] == np.shape(y)[1:] and np.asarray(x).dtype == np.asarray(y).dtype
+        for x, y in zip(leaves_a, leaves_b, strict=True)
+    )
+
+
+def same_bits(a: TrainResult, b: TrainResult) -> bool:
+    """Whether two results hold the same seeds with the same bits: every per-seed array
+    (``nan`` equal to ``nan``) and every parameter; wall time and settings not compared."""
+    if a.seeds.tolist() != b.seeds.tolist():
+        return False
+    for name in _ARRAY_FIELDS:
+        x, y = np.asarray(getattr(a, name)), np.asarray(getattr(b, name))
+        if x.shape != y.shape or not np.array_equal(x, y, equal_nan=x.dtype.kind == "f"):
+            return False
+    return trees_equal(a.params, b.params)
+
+
+def trees_equal(a: Any, b: Any) -> bool:
+    """Whether two trees of arrays (or ``None``) are equal leaf for leaf."""
+    import jax
+
+    if a is None or b is None:
+        return a is None and b is None
+    leaves_a, tree_a = jax.tree.flatten(a)
+    leaves_b, tree_b = jax.tree.flatten(b)
+    return tree_a == tree_b and all(
+        np.array_equal(np.asarray(x), np.asarray(y), equal_nan=np.asarray(x).dtype.kind == "f")
+        for x, y in zip(leaves_a, leaves_b, strict=True)
+    )
