@@ -69,11 +69,13 @@ RAINBOW = jaxdqn.DQNConfig(
 
 @pytest.fixture(scope="module")
 def rainbow16():
-    return jaxdqn.train(RAINBOW, Chain(), seeds=16, progress=False)
+    # In chunks of 100 steps, as the resume test's run: one compilation serves both.
+    return jaxdqn.train(RAINBOW, Chain(), seeds=16, progress=False, chunk_steps=100)
 
 
 def test_seed_alone_equals_seed_among_16_with_every_component_on(rainbow16):
-    alone = jaxdqn.train(RAINBOW, Chain(), seeds=[3], progress=False)
+    # On one device: a second would compile its own copy of the program for a padding row.
+    alone = jaxdqn.train(RAINBOW, Chain(), seeds=[3], progress=False, devices=jax.devices()[:1])
     assert_same_run(rainbow16, 3, alone, 0)
     assert np.isfinite(rainbow16.loss[3]).any()
 

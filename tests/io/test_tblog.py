@@ -62,8 +62,8 @@ def test_scalars_are_written_as_chunks_finish(tmp_path):
     np.testing.assert_allclose(loss, per_seed.mean(), rtol=1e-6)
     low = dict(final["train/loss_ci_low"])[step]
     np.testing.assert_allclose(low, bootstrap_ci(per_seed, np.mean)[0], rtol=1e-6)
-    # A second run gets its own folder.
-    jaxdqn.train(CONFIG, "Tank-v0", seeds=4, progress=False, tensorboard=tmp_path)
+    # A second run gets its own folder (in the first's chunks: no second compilation).
+    jaxdqn.train(CONFIG, "Tank-v0", seeds=4, progress=False, chunk_steps=200, tensorboard=tmp_path)
     assert (tmp_path / "DQN_2").is_dir()
 
 

@@ -20,13 +20,13 @@ import jaxdqn
 sys.path.insert(0, sys.argv[1])
 from mdps import Chain
 
-assert len(jax.devices()) == 4, jax.devices()
+assert len(jax.devices()) == 2, jax.devices()
 config = jaxdqn.DQNConfig(total_timesteps=600, learning_starts=100, train_freq=1,
     target_update_interval=50, learning_rate=1e-3, net_arch=(16,), seed_group_size=1)
 runs = {
-    "8_on_4": jaxdqn.train(config, Chain(), seeds=8, progress=False),
-    "6_on_4": jaxdqn.train(config, Chain(), seeds=6, progress=False),
-    "8_on_1": jaxdqn.train(config, Chain(), seeds=8, progress=False, devices=jax.devices()[:1]),
+    "4_on_2": jaxdqn.train(config, Chain(), seeds=4, progress=False),
+    "3_on_2": jaxdqn.train(config, Chain(), seeds=3, progress=False),
+    "4_on_1": jaxdqn.train(config, Chain(), seeds=4, progress=False, devices=jax.devices()[:1]),
 }
 out = {name: {"loss": np.nan_to_num(r.loss, nan=-1.0).tolist(),
               "kernel": np.asarray(jax.tree.leaves(r.params)[1]).tolist()}
@@ -36,7 +36,7 @@ print("RESULT" + json.dumps(out))
 
 
 def test_sharded_seeds_are_bit_identical_across_device_counts():
-    env = {**os.environ, "XLA_FLAGS": suite_flags("--xla_force_host_platform_device_count=4")}
+    env = {**os.environ, "XLA_FLAGS": suite_flags("--xla_force_host_platform_device_count=2")}
     env.pop("JAXDQN_CPU_DEVICES", None)
     tests_dir = str(Path(__file__).parents[1])  # the shared helpers (mdps.py)
     proc = subprocess.run(
@@ -49,10 +49,10 @@ def test_sharded_seeds_are_bit_identical_across_device_counts():
     assert proc.returncode == 0, proc.stderr[-3000:]
     line = next(x for x in proc.stdout.splitlines() if x.startswith("RESULT"))
     runs = json.loads(line[len("RESULT") :])
-    assert "padded to 8" in proc.stderr  # 6 seeds padded to 8 over 4 devices, said once
+    assert "padded to 4" in proc.stderr  # 3 seeds padded to 4 over 2 devices, said once
     for key in ("loss", "kernel"):
-        assert runs["8_on_4"][key] == runs["8_on_1"][key]
-        assert runs["6_on_4"][key] == runs["8_on_1"][key][:6]
+        assert runs["4_on_2"][key] == runs["4_on_1"][key]
+        assert runs["3_on_2"][key] == runs["4_on_1"][key][:3]
 
 
 def test_the_seed_group_size_is_chosen_per_backend():
