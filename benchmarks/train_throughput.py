@@ -540,7 +540,8 @@ def peer_steps(args: argparse.Namespace, name: str, seeds: int) -> int:
 def median_row(rounds: list[Row]) -> Row:
     """One row from rounds of the same setting: each rate and ratio the rounds' median (the
     ratio's median is over the rounds' own ratios, each from a training and the ceiling
-    measured right after it)."""
+    measured right after it). ``first_chunk_s``, ``total_s`` and the sizes stay the first
+    round's: the one that compiled (later rounds reuse its programs)."""
     medians = {
         name: statistics.median(getattr(r, name) for r in rounds)
         for name in ("steps_per_s", "steps_per_cpu_s", "cpu_percent", "learner_updates_per_s",
