@@ -150,6 +150,8 @@ def test_more_seeds_over_a_finished_sweep_train_only_the_new_ones_checked_bit_fo
         assert three[k].seeds.tolist() == [0, 1, 2]
         assert same_bits(three[k].select(np.array([0, 1])), two[k])
     assert sorted(pd.read_csv(out / "per_seed.csv")["seed"].unique()) == [0, 1, 2]
+    assert "Seed 0 is the replaced sweep's, reused: seed 1" in (out / "summary.md").read_text()
+    assert minatar_sweep.summarize(out) == (out / "summary.md").read_text()
     assert not (out / "checkpoint").exists()
 
     trained.clear()  # a repeat that fails: nothing of the replaced sweep is used
@@ -158,6 +160,7 @@ def test_more_seeds_over_a_finished_sweep_train_only_the_new_ones_checked_bit_fo
     assert trained == [[2, 3], [0, 1]]
     record = json.loads((out / "experiment.json").read_text())
     assert record["reused"]["log2_alpha-9"] == {"seeds": [], "checked_seed": 2, "repeated": False}
+    assert "Every seed trained here: seed 2 did not repeat" in (out / "summary.md").read_text()
     for k in ALPHAS:
         four = TrainResult.load(out / "runs" / f"log2_alpha{k}")
         assert four.seeds.tolist() == [0, 1, 2, 3]

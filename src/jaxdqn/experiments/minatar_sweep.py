@@ -125,7 +125,10 @@ def run(
         )
     out.save_figure(_figure(game, frames, curves, reference), "curve.png")
     first = minatar.load_reference(default=minatar.FIRST_VERSION_CSV)
-    text = summary(game, scale, config, per_seed, frames, curves, environment, reference, first)
+    reused = (out.record or {}).get("reused")
+    text = summary(
+        game, scale, config, per_seed, frames, curves, environment, reference, first, reused
+    )
     out.write_text("summary.md", text)
 
 
@@ -145,7 +148,7 @@ def summarize(directory: str | Path) -> str:
     text = summary(
         game, scale, sweep_config(scale, game), per_seed, frames, curves,
         record["environment"], minatar.load_reference(),
-        minatar.load_reference(default=minatar.FIRST_VERSION_CSV),
+        minatar.load_reference(default=minatar.FIRST_VERSION_CSV), record.get("reused"),
     )  # fmt: skip
     atomic_write(directory / "summary.md", text.encode())
     return text
@@ -413,10 +416,12 @@ def summary(
     environment: dict,
     reference,
     first_version=None,
+    reused: dict | None = None,
 ) -> str:
     """``summary.md``: the table per α, the curve and sensitivity comparisons, and the
     preset's arm beside the committed run and the paper's first version (``first_version``:
-    its digitised curves, ``minatar.FIRST_VERSION_CSV``; None: not compared)."""
+    its digitised curves, ``minatar.FIRST_VERSION_CSV``; None: not compared); ``reused``:
+    experiment.json's record of seeds taken from a replaced sweep (``_extend``)."""
     column = f"final_{minatar.WINDOW}_episodes_mean"
     seeds = int((per_seed["log2_alpha"] == MAIN_LOG2_ALPHA).sum())
     name = minatar.GAMES[game]
@@ -434,7 +439,7 @@ def summary(
         f"(`{config_changes(config)}`), the learning rate vmapped in one `jaxdqn.sweep` "
         f"compilation where memory allows. Environment: `{environment['env_id']}` (gymnax "
         f"{environment['gymnax']}), sticky actions {environment['sticky_action_prob']}, all "
-        f"six actions, {end}.",
+        f"six actions, {end}.{_reused_sentence(reused)}",
         "",
         f"| α | mean return of the final {minatar.WINDOW} training episodes | episodes per "
         "seed | diverged |",
@@ -523,6 +528,25 @@ def summary(
         "`curve.png`, `runs/` (each α's saved run).",
     ]
     return "\n".join(lines) + "\n"
+
+
+def _reused_sentence(reused: dict | None) -> str:
+    """What the summary says of seeds taken from a replaced sweep (none: nothing)."""
+    if not reused:
+        return ""
+    entry = next(iter(reused.values()))
+    if not entry["repeated"]:
+        return (
+            f" Every seed trained here: seed {entry['checked_seed']} did not repeat the replaced "
+            "sweep's bits, so none of its seeds was used."
+        )
+    taken = entry["seeds"]
+    which = f"Seed {taken[0]} is" if len(taken) == 1 else f"Seeds {taken[0]}–{taken[-1]} are"
+    return (
+        f" {which} the replaced sweep's, reused: seed "
+        f"{entry['checked_seed']} trained again beside the new seeds repeated its run bit for "
+        "bit at every α (`experiment.json`'s `reused`)."
+    )
 
 
 def _beside_committed(game: str, main: pd.Series) -> str:

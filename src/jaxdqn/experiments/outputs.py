@@ -48,6 +48,8 @@ class Outputs:
         saved = _saved_record(self.dir / "experiment.json") if resume else None
         runs = saved.get("runs") if isinstance(saved, dict) else None
         self.record = {**record, "runs": runs if isinstance(runs, dict) else {}}
+        if isinstance(saved, dict) and isinstance(saved.get("reused"), dict):
+            self.record["reused"] = saved["reused"]  # sub-runs' seeds from a replaced run
         if saved is None:
             self.write_json("experiment.json", self.record, with_versions=True)
 
