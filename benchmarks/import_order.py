@@ -18,9 +18,12 @@ largest modules in it (``python -X importtime``, in a process of its own), a fir
 ``train`` after import with a warm cache, split into what JAX reports for it (tracing,
 lowering to MLIR, and compiling, which with a warm cache is loading the executable), and a
 second ``train`` of the same config on other seeds in the same process (which reuses the
-first one's compiled programs). The first call runs in two arms, alternated over
-``--rounds``: with the program store (``jaxdqn.run.programs``: the lowered programs on disk,
-the default) and with the ``jit`` alone (the store off in that process).
+first one's compiled programs). The first call runs in three arms, alternated over
+``--rounds``, in a compilation cache of their own (a temporary folder, filled by a first
+untimed process, so that each device's executable is a fresh compile the store keeps): with
+the program store (``jaxdqn.run.programs``: the lowered programs and each device's executable
+on disk, the default), with the store's lowered programs alone, and with the ``jit`` alone
+(the store off in that process).
 
     python benchmarks/import_order.py
     python benchmarks/import_order.py --seeds 16 --steps 20000 --json order.json
@@ -31,8 +34,10 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import subprocess
 import sys
+import tempfile
 
 from _common import machine_info, print_header, write_json
 
@@ -66,9 +71,12 @@ t0 = time.perf_counter()
 import jaxdqn
 jaxdqn.train
 t1 = time.perf_counter()
+from jaxdqn.run import programs
 if {no_store}:
-    from jaxdqn.run import programs
     programs.store_dir = lambda: None
+if {no_executables}:  # the stored programs only, lowered and compiled in every process
+    programs._read_executable = lambda path, device: None
+    programs._write_executable = lambda path, compiled, out_tree: None
 from jax import monitoring
 events = collections.defaultdict(float)
 monitoring.register_event_duration_secs_listener(
@@ -85,6 +93,15 @@ parts = {{"tracing_s": "/jax/core/compile/jaxpr_trace_duration",
 print(json.dumps({{"import_s": t1 - t0, "first_train_s": t2 - t1, "next_train_s": t3 - t2,
                   **{{k: first.get(v, 0.0) for k, v in parts.items()}}}}))
 """
+
+#: The first call's arms: the program store with each device's executable, the store's
+#: lowered programs alone (lowered and compiled, from the compilation cache, in every new
+#: process), and the plain ``jit`` (traced, lowered and compiled in every new process).
+ARMS = (
+    ("program store", False, False),
+    ("programs only", False, True),
+    ("jit only", True, False),
+)
 
 #: The import a ``train`` needs, timed by ``-X importtime``; the packages reported from it.
 IMPORTTIME = "import jaxdqn; jaxdqn.train"
@@ -109,8 +126,10 @@ def package_imports() -> dict[str, float]:
     return {name: times[name] for name in PACKAGES_TIMED if name in times}
 
 
-def run(code: str) -> dict:
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=1800)
+def run(code: str, env: dict | None = None) -> dict:
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, timeout=1800, env=env
+    )
     if out.returncode:
         raise SystemExit(f"a case failed:\n{code}\n{out.stderr[-3000:]}")
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -132,8 +151,10 @@ def main() -> None:
     print_header("import order and the first call", info)
     chunk = max(args.steps // 10, 1)
     rows = {}
+    cache = tempfile.TemporaryDirectory(prefix="jaxdqn-first-call-")
+    first_env = {**os.environ, "JAXDQN_CACHE_DIR": cache.name}
     for no_store in (False, True):  # fills the compilation cache and the program store
-        run(FIRST_CALL.format(no_store=no_store))
+        run(FIRST_CALL.format(no_store=no_store, no_executables=False), first_env)
     for name, imports in ({} if args.first_only else CASES).items():
         code = RUN.format(imports=imports, steps=args.steps, seeds=args.seeds, chunk=chunk)
         run(code)  # warms the cache for this case's programs
@@ -145,12 +166,13 @@ def main() -> None:
         )
     first = {}
     for round_ in range(args.rounds):
-        for arm, no_store in (("program store", False), ("jit only", True)):
+        for arm, no_store, no_executables in ARMS:
             row = first.setdefault(arm, [])
-            row.append(run(FIRST_CALL.format(no_store=no_store)))
+            code = FIRST_CALL.format(no_store=no_store, no_executables=no_executables)
+            row.append(run(code, first_env))
             r = row[-1]
             print(
-                f"{arm:>13}, round {round_ + 1}: import until jaxdqn.train {r['import_s']:.2f} s; "
+                f"{arm:>14}, round {round_ + 1}: import until jaxdqn.train {r['import_s']:.2f} s; "
                 f"a first small train {r['first_train_s']:.2f} s (tracing {r['tracing_s']:.2f}, "
                 f"lowering {r['lowering_s']:.2f}, compiling {r['compiling_s']:.2f}); the same "
                 f"config on other seeds next {r['next_train_s']:.2f} s"

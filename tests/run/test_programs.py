@@ -32,15 +32,23 @@ def _new_process():
 
 
 def test_a_stored_program_runs_without_tracing_and_bit_identically(tmp_path, monkeypatch, caplog):
-    """The first run exports its programs; a later process loads them, traces no step, and
-    gives the same bits; a torn file is exported again; a program export refuses runs as the
-    plain ``jit``, with the same bits."""
+    """The first run exports its programs and keeps each device's executable; a later
+    process loads the executables, traces and lowers nothing, and gives the same bits; torn
+    files are made again; a compile the compilation cache served keeps no executable (XLA:CPU
+    cannot serialize such a copy again); a program export refuses runs as the plain ``jit``,
+    with the same bits."""
+    from jax._src import compiler
+
     store = tmp_path / "programs"
     monkeypatch.setattr(programs, "store_dir", lambda: store)
+    # Every compile fresh, as in a process whose compilation cache is empty.
+    monkeypatch.setattr(compiler, "_get_cache_key", lambda *args, **kwargs: None)
     _new_process()
     first = jaxdqn.train(CONFIG, "Tank-v0", seeds=2, progress=False)
     files = sorted(store.iterdir())
     assert {f.name.split("-")[0] for f in files} == {"init_groups", "run_groups"}, files
+    exported, executables = sorted(store.glob("*.exported")), sorted(store.glob("*.executable"))
+    assert len(exported) == 2 and len(executables) == 2, files  # one device: 2 seeds, 1 group
 
     _new_process()
     traced = []
@@ -50,8 +58,12 @@ def test_a_stored_program_runs_without_tracing_and_bit_identically(tmp_path, mon
     def no_export(*args, **kwargs):
         raise AssertionError("exported again although the store holds the program")
 
+    def no_lowering(path):
+        raise AssertionError(f"read {path.name} although its executable is kept")
+
     with monkeypatch.context() as patch:
         patch.setattr(jax.export, "export", no_export)
+        patch.setattr(programs, "_read", no_lowering)
         loaded = jaxdqn.train(CONFIG, "Tank-v0", seeds=2, progress=False)
     assert not traced
     _assert_same(first, loaded)
@@ -61,9 +73,25 @@ def test_a_stored_program_runs_without_tracing_and_bit_identically(tmp_path, mon
     _new_process()
     with caplog.at_level(logging.WARNING, logger="jaxdqn"):
         again = jaxdqn.train(CONFIG, "Tank-v0", seeds=2, progress=False)
-    assert "exporting it again" in caplog.text
+    assert "exporting it again" in caplog.text and "compiling it again" in caplog.text
     assert all(f.stat().st_size > 100 for f in files)
     _assert_same(first, again)
+
+    # A compile the compilation cache serves: its program is kept, its executable is not.
+    served = tmp_path / "served"
+    monkeypatch.setattr(programs, "store_dir", lambda: served)
+    compile_lowered = jax.stages.Lowered.compile
+
+    def from_the_cache(self, *args, **kwargs):
+        jax.monitoring.record_event("/jax/compilation_cache/cache_hits")
+        return compile_lowered(self, *args, **kwargs)
+
+    with monkeypatch.context() as patch:
+        patch.setattr(jax.stages.Lowered, "compile", from_the_cache)
+        _new_process()
+        cached = jaxdqn.train(CONFIG, "Tank-v0", seeds=2, progress=False)
+    assert len(list(served.glob("*.exported"))) == 2 and not list(served.glob("*.executable"))
+    _assert_same(first, cached)
 
     # What jax.export refuses runs as the plain jit, and leaves nothing in the store.
     refused = tmp_path / "refused"

@@ -11,6 +11,7 @@ from typing import Any, NamedTuple
 import jax
 import jax.numpy as jnp
 
+from jaxdqn.config import SWEEPABLE_FIELDS
 from jaxdqn.dqn.agent import Plan, init_state
 from jaxdqn.dqn.update import Hyper
 
@@ -28,11 +29,14 @@ def seed_state_bytes(plan: Plan, env_params: Any, obs: Any = None) -> StateBytes
     """One seed's ``StateBytes``, from shapes alone: a first observation is never allocated
     (an image env of 100,000² pixels is refused by the check, not by an out-of-memory error
     while estimating)."""
-    hyper = Hyper.from_config(plan.config)
+    # Shapes only, the hyperparameters too: made as arrays they are eager ops, which cost a
+    # first call in a new process a tenth of a second.
+    hyper = Hyper(**dict.fromkeys(SWEEPABLE_FIELDS, jax.ShapeDtypeStruct((), jnp.float32)))
     first_obs = jax.ShapeDtypeStruct((plan.config.num_envs, *plan.obs_shape), plan.obs_dtype)
     shapes = jax.eval_shape(
-        lambda obs: init_state(plan, jnp.int32(0), hyper, obs, env_params, None, plan.num_evals),
+        lambda obs, hyper: init_state(plan, 0, hyper, obs, env_params, None, plan.num_evals),
         first_obs,
+        hyper,
     )
     learner = (shapes.params, shapes.target_params, shapes.opt_state)
     return StateBytes(_nbytes(shapes), _nbytes(shapes.buffer), _nbytes(learner))

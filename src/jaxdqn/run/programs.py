@@ -6,7 +6,9 @@ and lowers each program (for a small Tank run, about 0.75 s and 0.65 s of a 2.2 
 call; docs/benchmarks.md, *The import and the first call*). Here each program is exported
 once (``jax.export``: its StableHLO, serialized) into ``programs/`` beside the compilation
 cache, and every later process with the same key loads it and runs it through
-``Exported.call``, whose compile the compilation cache then serves.
+``Exported.call``, whose compile the compilation cache then serves. Beside it each device's
+executable of ``Exported.call`` is kept (``serialize_executable``) when it was compiled
+fresh, and a later process loads and calls that, lowering nothing.
 
 The key is everything the lowered program depends on: jaxdqn's own source (a digest of every
 module), the versions of the libraries whose code is traced into it, the platform and kind of
@@ -19,7 +21,8 @@ comes from the store and one that exports it run the same executable: both call
 ``jit``).
 
 The files are the user's own cache, as trusted as the compilation cache's: a program and
-its output's tree structure (``pickle``). One that cannot be read is exported again.
+its output's tree structure, an executable and its trees (``pickle``). A program that cannot
+be read is exported again, an executable that cannot be loaded deleted and compiled again.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ import json
 import logging
 import os
 import pickle
+import platform as machine
 import threading
 from collections.abc import Callable
 from importlib import metadata
@@ -123,17 +127,25 @@ class StoredProgram:
             tuple((x.shape, x.dtype) for x in leaves),
         )
         with self._lock:
-            call = self._calls.get(signature)
+            call = self._calls.get((signature, device))
             if call is None:
-                call = self._calls[signature] = self._load_or_export(signature, args, in_tree)
+                call = self._calls[signature, device] = self._load_or_export(
+                    signature, args, in_tree, device
+                )
         return call(leaves)
 
-    def _load_or_export(self, signature: tuple, args: Any, in_tree: Any) -> Callable:
-        """``leaves -> output`` for one argument signature (once per process)."""
+    def _load_or_export(self, signature: tuple, args: Any, in_tree: Any, device: Any) -> Callable:
+        """``leaves -> output`` for one argument signature on one device (once per process):
+        the device's executable if the store holds it, else the exported program compiled
+        (``Exported.call``, served by the compilation cache) and its executable kept."""
         platform, kind, _, specs = signature
         text = repr((self.base_key, self.name, platform, kind, str(in_tree), specs))
         key = hashlib.sha256(text.encode()).hexdigest()
         path = store_dir() / f"{self.name}-{key}.exported"
+        executable = _executable_path(path, device)
+        kept = _read_executable(executable, device)
+        if kept is not None:
+            return _calling(*kept)
         loaded = _read(path)
         if loaded is None:
             try:
@@ -151,7 +163,14 @@ class StoredProgram:
             exported, out_tree = loaded
         donated = len(jax.tree.leaves(args[0])) if self.donate else 0
         run = jax.jit(exported.call, donate_argnums=tuple(range(donated)))
-        return lambda leaves: jax.tree.unflatten(out_tree, run(*leaves))
+        _watch_cache_hits()
+        _compiling.cache_hit = False
+        compiled = run.lower(*jax.tree.leaves(args)).compile()
+        # XLA:CPU cannot serialize again an executable it loaded from the compilation cache
+        # (its kernels are missing when that copy is loaded): only a fresh compile is kept.
+        if not _compiling.cache_hit:
+            _write_executable(executable, compiled, out_tree)
+        return _calling(compiled, out_tree)
 
     def _export(self, args: Any, in_tree: Any, platform: str) -> tuple[Any, Any]:
         """The program over its arguments' leaves (``jax.export`` serializes no custom pytree
@@ -190,3 +209,80 @@ def _write(path: Path, exported: Any, out_tree: Any) -> None:
         os.replace(temporary, path)
     except OSError as error:
         log.warning("jaxdqn: could not keep the lowered program in %s (%s)", path, error)
+
+
+#: Per compiling thread (each device compiles in its own): whether its last compile was
+#: served by the persistent compilation cache.
+_compiling = threading.local()
+
+
+@functools.cache
+def _watch_cache_hits() -> None:
+    """Listen, once per process, for the compilation cache's hits (``jax.monitoring``
+    calls a listener in the thread that compiles)."""
+
+    def listen(event: str, **kwargs: Any) -> None:
+        if event == "/jax/compilation_cache/cache_hits":
+            _compiling.cache_hit = True
+
+    jax.monitoring.register_event_listener(listen)
+
+
+def _calling(compiled: Any, out_tree: Any) -> Callable:
+    """``leaves -> output`` of a compiled ``Exported.call``."""
+    return lambda leaves: jax.tree.unflatten(out_tree, compiled(*leaves))
+
+
+def _executable_path(exported_path: Path, device: Any) -> Path:
+    """Where one device's executable of an exported program is kept. An executable is
+    machine code for one device of one machine: the name holds the device, the backend's
+    version, ``XLA_FLAGS`` and (on a CPU) the processor's instruction set, so that a store
+    shared between machines never runs another's code."""
+    host = ""
+    if device.platform == "cpu":
+        try:
+            flags = [line for line in Path("/proc/cpuinfo").read_text().splitlines()
+                     if line.startswith(("flags", "Features"))]  # fmt: skip
+            host = flags[0] if flags else machine.processor()
+        except OSError:
+            host = machine.processor()
+    text = repr((
+        exported_path.name, device.process_index, device.id, device.client.platform_version,
+        os.environ.get("XLA_FLAGS", ""), host, machine.machine(),
+    ))  # fmt: skip
+    digest = hashlib.sha256(text.encode()).hexdigest()[:32]
+    return exported_path.with_name(f"{exported_path.stem}-{digest}.executable")
+
+
+def _read_executable(path: Path, device: Any) -> tuple[Any, Any] | None:
+    """``(compiled, out_tree)`` kept for ``device``, or None (not kept, or unreadable: it is
+    compiled again)."""
+    from jax.experimental import serialize_executable
+
+    try:
+        with open(path, "rb") as file:
+            blob, in_tree, flat_out_tree, out_tree = pickle.load(file)
+        compiled = serialize_executable.deserialize_and_load(
+            blob, in_tree, flat_out_tree, backend=device.client, execution_devices=[device]
+        )
+        return compiled, out_tree
+    except FileNotFoundError:
+        return None
+    except Exception as error:
+        log.warning("jaxdqn: %s could not be loaded (%s); compiling it again", path, error)
+        path.unlink(missing_ok=True)
+        return None
+
+
+def _write_executable(path: Path, compiled: Any, out_tree: Any) -> None:
+    """One device's executable, beside its exported program (written as ``_write`` does)."""
+    from jax.experimental import serialize_executable
+
+    try:
+        blob, in_tree, flat_out_tree = serialize_executable.serialize(compiled)
+        temporary = path.with_name(f"{path.name}.{os.getpid()}.tmp")
+        with open(temporary, "wb") as file:
+            pickle.dump((blob, in_tree, flat_out_tree, out_tree), file)
+        os.replace(temporary, path)
+    except Exception as error:  # an executable that cannot be kept is compiled next time
+        log.warning("jaxdqn: could not keep the executable in %s (%s)", path, error)
