@@ -64,6 +64,8 @@ def _kill_after_a_checkpoint(out, delay: float) -> bool:
     return running
 
 
+# Five CLI processes, three killed: in the slow part of the suite, which CI runs.
+@pytest.mark.slow
 def test_sigkill_at_random_points_then_resume_is_bit_identical(tmp_path):
     reference = tmp_path / "reference"
     assert _cli(reference).wait() == 0

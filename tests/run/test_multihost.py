@@ -10,6 +10,8 @@ import subprocess
 import sys
 from pathlib import Path
 
+import pytest
+
 from xla_flags import suite_flags
 
 WORKER = r"""
@@ -66,6 +68,8 @@ def _launch(num_processes: int, out: Path, devices_per_process: int) -> None:
         assert proc.returncode == 0, err[-3000:]
 
 
+# Three processes, each compiling: in the slow part of the suite, which CI runs.
+@pytest.mark.slow
 def test_two_process_sweep_equals_single_process(tmp_path):
     _launch(2, tmp_path / "two.json", devices_per_process=1)
     _launch(1, tmp_path / "one.json", devices_per_process=1)

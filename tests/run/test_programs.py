@@ -33,18 +33,18 @@ def _new_process():
 
 def test_a_stored_program_runs_without_tracing_and_bit_identically(tmp_path, monkeypatch, caplog):
     """The first run exports its programs and keeps each device's executable; a later
-    process loads the executables, traces and lowers nothing, and gives the same bits; torn
-    files are made again; a compile the compilation cache served keeps no executable (XLA:CPU
-    cannot serialize such a copy again); a program export refuses runs as the plain ``jit``,
-    with the same bits."""
+    process loads the executables, traces and lowers nothing, and gives the same bits; a
+    compile the compilation cache served keeps no executable (XLA:CPU cannot serialize such a
+    copy again); torn files are made again; a program export refuses runs as the plain
+    ``jit``, with the same bits."""
     from jax._src import compiler
 
     store = tmp_path / "programs"
     monkeypatch.setattr(programs, "store_dir", lambda: store)
-    # Every compile fresh, as in a process whose compilation cache is empty.
-    monkeypatch.setattr(compiler, "_get_cache_key", lambda *args, **kwargs: None)
     _new_process()
-    first = jaxdqn.train(CONFIG, "Tank-v0", seeds=2, progress=False)
+    with monkeypatch.context() as patch:  # a fresh compile, as with an empty compilation cache
+        patch.setattr(compiler, "_cache_read", lambda *args, **kwargs: (None, None))
+        first = jaxdqn.train(CONFIG, "Tank-v0", seeds=2, progress=False)
     files = sorted(store.iterdir())
     assert {f.name.split("-")[0] for f in files} == {"init_groups", "run_groups"}, files
     exported, executables = sorted(store.glob("*.exported")), sorted(store.glob("*.executable"))
@@ -68,16 +68,8 @@ def test_a_stored_program_runs_without_tracing_and_bit_identically(tmp_path, mon
     assert not traced
     _assert_same(first, loaded)
 
-    for f in files:
-        f.write_bytes(f.read_bytes()[:100])
-    _new_process()
-    with caplog.at_level(logging.WARNING, logger="jaxdqn"):
-        again = jaxdqn.train(CONFIG, "Tank-v0", seeds=2, progress=False)
-    assert "exporting it again" in caplog.text and "compiling it again" in caplog.text
-    assert all(f.stat().st_size > 100 for f in files)
-    _assert_same(first, again)
-
-    # A compile the compilation cache serves: its program is kept, its executable is not.
+    # A compile the compilation cache serves (reported as JAX reports a hit; the first run
+    # filled the cache): its program is kept, its executable is not.
     served = tmp_path / "served"
     monkeypatch.setattr(programs, "store_dir", lambda: served)
     compile_lowered = jax.stages.Lowered.compile
@@ -92,6 +84,19 @@ def test_a_stored_program_runs_without_tracing_and_bit_identically(tmp_path, mon
         cached = jaxdqn.train(CONFIG, "Tank-v0", seeds=2, progress=False)
     assert len(list(served.glob("*.exported"))) == 2 and not list(served.glob("*.executable"))
     _assert_same(first, cached)
+
+    # Torn files: the program exported again, the executable deleted (and kept again where
+    # its compile is fresh); none is left torn.
+    monkeypatch.setattr(programs, "store_dir", lambda: store)
+    for f in files:
+        f.write_bytes(f.read_bytes()[:100])
+    _new_process()
+    with caplog.at_level(logging.WARNING, logger="jaxdqn"):
+        again = jaxdqn.train(CONFIG, "Tank-v0", seeds=2, progress=False)
+    assert "exporting it again" in caplog.text and "compiling it again" in caplog.text
+    assert all(f.stat().st_size > 100 for f in exported)
+    assert all(not f.exists() or f.stat().st_size > 100 for f in executables)
+    _assert_same(first, again)
 
     # What jax.export refuses runs as the plain jit, and leaves nothing in the store.
     refused = tmp_path / "refused"
