@@ -154,3 +154,7 @@ def test_concatenate_rejoins_selected_seeds_and_refuses_other_settings(saved):
     )
     with pytest.raises(ValueError, match="result 1 differs from result 0 in config"):
         TrainResult.concatenate([parts[0], other])
+    grouped = dataclasses.replace(
+        parts[1], config=dataclasses.replace(whole.config, seed_group_size=1)
+    )  # another seed group: the same bits, so the same setting
+    assert TrainResult.concatenate([parts[0], grouped]).config == whole.config

@@ -138,8 +138,9 @@ class TrainResult:
         run, trained apart (a seed's bits do not depend on its batch or device count).
 
         The parts must be runs of one setting: the same environment record and parameters,
-        the same ``DQNConfig``, the same log and evaluation steps, the same sweepable fields,
-        no seed twice; anything else is refused naming what differs. ``wall_time`` is the
+        the same ``DQNConfig`` but for the seed group (which does not change a seed's bits;
+        the first part's is kept), the same log and evaluation steps, the same sweepable
+        fields, no seed twice; anything else is refused naming what differs. ``wall_time`` is the
         parts' sum (the training time that produced these seeds; ``nan`` if one is unknown).
         """
         import jax
@@ -152,7 +153,7 @@ class TrainResult:
                 name
                 for name, same in (
                     ("env_id", part.env_id == first.env_id),
-                    ("config", part.config.to_dict() == first.config.to_dict()),
+                    ("config", _setting(part.config) == _setting(first.config)),
                     ("env", part.env == first.env),
                     ("env_params", trees_equal(part.env_params, first.env_params)),
                     ("log_steps", np.array_equal(part.log_steps, first.log_steps)),
@@ -512,6 +513,11 @@ def library_versions() -> dict[str, str]:
         except metadata.PackageNotFoundError:
             versions[package] = "not installed"
     return versions
+
+
+def _setting(config: DQNConfig) -> dict[str, Any]:
+    """What ``concatenate`` compares of two configs: all but the seed group."""
+    return {k: v for k, v in config.to_dict().items() if k != "seed_group_size"}
 
 
 # The value that pads each episode array after a seed's last finished episode.
