@@ -9,9 +9,14 @@ from __future__ import annotations
 
 import functools
 from importlib import metadata
+from typing import TYPE_CHECKING
 
-from packaging.requirements import Requirement
-from packaging.utils import canonicalize_name
+if TYPE_CHECKING:
+    from packaging.requirements import Requirement
+
+# ``packaging`` is imported where a bound is read, not with this module: every ``train`` imports
+# ``jaxdqn.envs``, which imports this, and ``packaging.requirements`` alone took ~0.03 s of that
+# import (``python -X importtime -c "import jaxdqn; jaxdqn.train"``).
 
 # Why a bound exists, said beside the error (pyproject.toml carries the same line as a comment).
 _WHY = {
@@ -29,6 +34,8 @@ def extra_requirements(extra: str) -> tuple[Requirement, ...]:
     """The requirements ``pip install 'jaxdqn[extra]'`` installs, one level of extras deep
     (``gymnasium[box2d]`` brings gymnasium's own box2d requirements). Empty when jaxdqn's
     metadata is not installed (running from a source tree)."""
+    from packaging.requirements import Requirement
+
     try:
         declared = metadata.requires("jaxdqn") or []
     except metadata.PackageNotFoundError:
@@ -45,6 +52,8 @@ def extra_requirements(extra: str) -> tuple[Requirement, ...]:
 
 
 def _own_extra(package: str, extra: str) -> list[Requirement]:
+    from packaging.requirements import Requirement
+
     try:
         declared = metadata.requires(package) or []
     except metadata.PackageNotFoundError:
@@ -67,6 +76,8 @@ def installed_version(package: str) -> str | None:
 
 def problems(extra: str) -> list[str]:
     """One line per package of ``extra`` that is missing or outside its bound."""
+    from packaging.utils import canonicalize_name
+
     lines = []
     for requirement in extra_requirements(extra):
         name = canonicalize_name(requirement.name)

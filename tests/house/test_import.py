@@ -106,3 +106,19 @@ def test_when_jax_started_first_the_run_says_what_it_costs_and_configure_fixes_i
         said = [m for m in late["said"] if "JAX started before jaxdqn" in m]
         assert len(said) == 1 and f"runs use 1 of {cores} cores" in said[0]
         assert "jaxdqn.configure()" in said[0]
+
+
+JAX_ENV_PATH = """
+import json, sys
+import jaxdqn
+jaxdqn.train
+from jaxdqn.envs.resolve import resolve
+from jaxdqn.run import device, loop  # the driver a pure-JAX environment trains with
+resolve("Tank-v0")
+print(json.dumps({name: name in sys.modules for name in ("gymnasium", "packaging")}))
+"""
+
+
+def test_a_train_on_a_jax_environment_imports_neither_gymnasium_nor_packaging():
+    # Each took a share of the import a ``train`` needs that such a train never uses.
+    assert run_python(JAX_ENV_PATH) == {"gymnasium": False, "packaging": False}

@@ -6,6 +6,10 @@ A spec is ``"gymnasium:<id>"``, optionally followed by JSON ``gymnasium.make`` k
 that ends an episode returns the next episode's reset observation, and the observation the
 episode ended in as ``info["final_obs"]``, so a truncated transition bootstraps from its
 final observation and no step is spent on a reset.
+
+Gymnasium itself is imported where an environment is made, not with this module: the specs'
+parsing is on every ``train``'s path, and ``import gymnasium`` took ~0.05 s of the import a
+``train`` on a pure-JAX environment needs (``python -X importtime``).
 """
 
 from __future__ import annotations
@@ -15,14 +19,14 @@ import functools
 import json
 import types
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
-import gymnasium
 import numpy as np
-from gymnasium import spaces
-from gymnasium.vector import AutoresetMode, SyncVectorEnv
 
 from jaxdqn import deps
+
+if TYPE_CHECKING:
+    import gymnasium
 
 PREFIX = "gymnasium:"
 
@@ -100,17 +104,24 @@ class HostEnv:
         return types.SimpleNamespace(max_steps_in_episode=self.time_limit)
 
     def factory(self) -> Callable[[], gymnasium.Env]:
+        import gymnasium
+
         return functools.partial(gymnasium.make, self.name, **self.kwargs)
 
     def vector(self, count: int) -> gymnasium.vector.VectorEnv:
         """``count`` copies in one ``SyncVectorEnv``: no worker processes, so environments
         registered only in this process run too (worker processes measured slower on a
         2-core CPU: docs/benchmarks.md)."""
+        from gymnasium.vector import AutoresetMode, SyncVectorEnv
+
         return SyncVectorEnv([self.factory()] * count, autoreset_mode=AutoresetMode.SAME_STEP)
 
 
 def inspect_env(env: Any) -> HostEnv:
     """Make one copy, check its spaces, close it. Refuses (``ValueError``) what DQN cannot run."""
+    import gymnasium
+    from gymnasium import spaces
+
     name, kwargs = parse_spec(env)
     if name.startswith("jaxdqn/"):  # jaxdqn's own environments, asked for by name
         from jaxdqn.envs.to_gymnasium import register_gymnasium_envs
