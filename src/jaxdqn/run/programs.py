@@ -233,19 +233,23 @@ def _calling(compiled: Any, out_tree: Any) -> Callable:
     return lambda leaves: jax.tree.unflatten(out_tree, compiled(*leaves))
 
 
+@functools.cache
+def _cpu_flags() -> str:
+    """The processor's instruction-set flags (``/proc/cpuinfo``), read once per process."""
+    try:
+        flags = [line for line in Path("/proc/cpuinfo").read_text().splitlines()
+                 if line.startswith(("flags", "Features"))]  # fmt: skip
+    except OSError:
+        return machine.processor()
+    return flags[0] if flags else machine.processor()
+
+
 def _executable_path(exported_path: Path, device: Any) -> Path:
     """Where one device's executable of an exported program is kept. An executable is
     machine code for one device of one machine: the name holds the device, the backend's
     version, ``XLA_FLAGS`` and (on a CPU) the processor's instruction set, so that a store
     shared between machines never runs another's code."""
-    host = ""
-    if device.platform == "cpu":
-        try:
-            flags = [line for line in Path("/proc/cpuinfo").read_text().splitlines()
-                     if line.startswith(("flags", "Features"))]  # fmt: skip
-            host = flags[0] if flags else machine.processor()
-        except OSError:
-            host = machine.processor()
+    host = _cpu_flags() if device.platform == "cpu" else ""
     text = repr((
         exported_path.name, device.process_index, device.id, device.client.platform_version,
         os.environ.get("XLA_FLAGS", ""), host, machine.machine(),
