@@ -6,6 +6,7 @@ import logging
 
 import jax
 import numpy as np
+import pytest
 
 import jaxdqn
 from jaxdqn.envs import record
@@ -135,3 +136,97 @@ def test_the_key_is_the_config_and_the_environment_and_none_for_unknown_code(tmp
     assert programs.plan_key(CONFIG, None) is None
     monkeypatch.setattr(programs, "store_dir", lambda: None)
     assert programs.plan_key(CONFIG, tank) is None
+
+
+def test_two_cpu_devices_compile_each_program_once_and_run_the_same_bits(tmp_path, monkeypatch):
+    """Two seeds in groups of one, one per CPU device: each program is compiled once, for
+    the first device, and loaded for the second (from the store's executable, or
+    ``programs.load_for`` with the compilation cache off); every way gives the bits of a
+    compile per device (the plain ``jit``, which the compilation cache keeps per device)."""
+    from jax._src import compiler
+
+    if len(jax.devices()) < 2 or jax.devices()[0].platform != "cpu":
+        pytest.skip("needs two CPU devices")
+    config = CONFIG.replace(seed_group_size=1)
+    compiled = []
+    compile_lowered = jax.stages.Lowered.compile
+
+    def counted(self, *args, **kwargs):
+        out = compile_lowered(self, *args, **kwargs)
+        compiled.append(self.as_text().count("\n"))  # which program: its length
+        return out
+
+    monkeypatch.setattr(jax.stages.Lowered, "compile", counted)
+    monkeypatch.setattr(compiler, "_cache_read", lambda *args, **kwargs: (None, None))
+
+    with monkeypatch.context() as patch:  # a compile per device: the cache on, no stored program
+        patch.setattr(programs, "plan_key", lambda *args: None)
+        per_device = jaxdqn.train(config, "Tank-v0", seeds=2, progress=False)
+
+    store = tmp_path / "programs"
+    monkeypatch.setattr(programs, "store_dir", lambda: store)
+    _new_process()
+    compiled.clear()
+    stored = jaxdqn.train(config, "Tank-v0", seeds=2, progress=False)
+    assert len(compiled) == len(set(compiled)) == 2, compiled  # init and chunk, once each
+    # One executable per program, which a later process loads for either device.
+    assert len(list(store.glob("*.executable"))) == 2
+    _new_process()
+    compiled.clear()
+    again = jaxdqn.train(config, "Tank-v0", seeds=2, progress=False)
+    assert compiled == []
+
+    monkeypatch.setattr(programs, "store_dir", lambda: None)  # the compilation cache off
+    device._init_once.cache_clear()
+    device._chunk_once.cache_clear()
+    loaded = []
+    load_for = programs.load_for
+    monkeypatch.setattr(programs, "load_for", lambda c, d: loaded.append(d.id) or load_for(c, d))
+    uncached = jaxdqn.train(config, "Tank-v0", seeds=2, progress=False)
+    assert len(compiled) == len(set(compiled)) == 2 and loaded == [1, 1], (compiled, loaded)
+    for result in (stored, again, uncached):
+        _assert_same(per_device, result)
+
+
+FOUR_DEVICES = r"""
+import json
+import jax, numpy as np
+import jaxdqn
+from jaxdqn.run import device, programs
+
+assert len(jax.devices()) == 4, jax.devices()
+config = jaxdqn.DQNConfig(total_timesteps=300, learning_starts=100, net_arch=(6,),
+                          seed_group_size=1)
+loaded, load_for = [], programs.load_for
+programs.load_for = lambda c, d: (lambda out: loaded.append([d.id, out is not None]) or out)(
+    load_for(c, d))
+once = jaxdqn.train(config, "Tank-v0", seeds=4, progress=False)
+device._per_device = lambda program, once: program  # each device compiles its own
+own = jaxdqn.train(config, "Tank-v0", seeds=4, progress=False)
+same = all(np.array_equal(a, b, equal_nan=True) for a, b in zip(
+    jax.tree.leaves((once.params, once.loss)), jax.tree.leaves((own.params, own.loss))))
+print("RESULT" + json.dumps({"loaded": sorted(loaded), "same": same}))
+"""
+
+
+# A process of its own with four devices: in the slow part of the suite, which CI runs.
+@pytest.mark.slow
+def test_four_cpu_devices_run_the_first_ones_executable_with_the_same_bits():
+    import json
+    import os
+    import subprocess
+    import sys
+
+    from xla_flags import suite_flags
+
+    env = {**os.environ, "XLA_FLAGS": suite_flags("--xla_force_host_platform_device_count=4")}
+    env.pop("JAXDQN_CPU_DEVICES", None)
+    env["JAXDQN_CACHE_DIR"] = "off"  # no store, no cache: programs.CompiledOnce
+    proc = subprocess.run(
+        [sys.executable, "-c", FOUR_DEVICES], env=env, capture_output=True, text=True, timeout=600
+    )
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    line = next(x for x in proc.stdout.splitlines() if x.startswith("RESULT"))
+    seen = json.loads(line[len("RESULT") :])
+    assert seen["loaded"] == [[d, True] for d in (1, 1, 2, 2, 3, 3)]  # init and chunk
+    assert seen["same"]

@@ -111,6 +111,26 @@ def _chunk_program(plan: Plan, length: int) -> Callable:
 
 
 @functools.lru_cache(maxsize=16)
+def _init_once(plan: Plan) -> Callable:
+    """``_init_program`` compiled once for all CPU devices (``programs.CompiledOnce``)."""
+    return programs.CompiledOnce(_init_program(plan))
+
+
+@functools.lru_cache(maxsize=32)
+def _chunk_once(plan: Plan, length: int) -> Callable:
+    """``_chunk_program`` compiled once for all CPU devices (``programs.CompiledOnce``)."""
+    return programs.CompiledOnce(_chunk_program(plan, length))
+
+
+def _per_device(program: Callable, once: Callable) -> Callable:
+    """The plain ``jit`` where the persistent compilation cache is on: each device compiles
+    its own, which the cache keeps for later processes (it keys a CPU executable on its
+    device, so one loaded for another device would leave that device's entry unwritten);
+    with the cache off, ``once``: one compile, loaded for every further device."""
+    return program if programs.store_dir() is not None else once
+
+
+@functools.lru_cache(maxsize=16)
 def _stored_init(plan: Plan, key: str) -> Callable:
     """``_init_program``, lowered once into the program store (``programs``)."""
     return programs.StoredProgram(_init_program(plan), "init_groups", key, donate=False)
@@ -331,7 +351,7 @@ class DeviceRun:
         ``(block, t0) -> (block, logs, block.diverged)``, the block donated; from the program
         store where the run has a key (``programs``), else the ``jit``."""
         if self.program_key is None:
-            return _chunk_program(self.plan, length)
+            return _per_device(_chunk_program(self.plan, length), _chunk_once(self.plan, length))
         return _stored_chunk(self.plan, length, self.program_key)
 
     def chunk_memory(self, length: int):
@@ -360,7 +380,10 @@ class DeviceRun:
                 self.state = self.put(state)
                 return t
         blocks = self.local_blocks(self.put(self.grouped_args))
-        init = self._init if self.program_key is None else _stored_init(self.plan, self.program_key)
+        if self.program_key is None:
+            init = _per_device(self._init, _init_once(self.plan))
+        else:
+            init = _stored_init(self.plan, self.program_key)
         self.state = self.global_array(on_each_device(init, [tuple(b) for b in blocks]))
         return 0
 

@@ -20,6 +20,15 @@ comes from the store and one that exports it run the same executable: both call
 ``Exported.call`` (tests/run/test_programs.py holds them bit-identical, and to the plain
 ``jit``).
 
+XLA's executable names the device it runs on, so each device of a process would compile every
+program for itself. On the CPU, where every device of a process is the same processor, a
+program is compiled once and its executable loaded for each further device (``load_for``): a
+cold run on two devices compiles each program once, not twice (64 Tank seeds: XLA's compiles
+summed 7.7-8.4 s against 23.5-24.7 s; docs/benchmarks.md, *Against Stable-Baselines3*).
+``CompiledOnce`` does it for a plain ``jit``, ``StoredProgram`` for the programs it stores;
+every device runs the same machine code, so a seed's numbers stay those of a per-device
+compile (tests/run/test_programs.py).
+
 The files are the user's own cache, as trusted as the compilation cache's: a program and
 its output's tree structure, an executable and its trees (``pickle``). A program that cannot
 be read is exported again, an executable that cannot be loaded deleted and compiled again.
@@ -113,6 +122,7 @@ class StoredProgram:
     def __init__(self, jitted: Callable, name: str, base_key: str, donate: bool):
         self.jitted, self.name, self.base_key, self.donate = jitted, name, base_key, donate
         self._calls: dict[tuple, Callable] = {}
+        self._first: dict[tuple, tuple[Any, Any]] = {}  # signature -> (a fresh compile, out tree)
         self._lock = threading.Lock()  # each device's thread calls it (devices.on_each_device)
 
     def __call__(self, *args: Any) -> Any:
@@ -146,6 +156,9 @@ class StoredProgram:
         kept = _read_executable(executable, device)
         if kept is not None:
             return _calling(*kept)
+        first = self._first.get(signature)
+        if first is not None and (loaded_here := load_for(first[0], device)) is not None:
+            return _calling(loaded_here, first[1])
         loaded = _read(path)
         if loaded is None:
             try:
@@ -169,6 +182,7 @@ class StoredProgram:
         # XLA:CPU cannot serialize again an executable it loaded from the compilation cache
         # (its kernels are missing when that copy is loaded): only a fresh compile is kept.
         if not _compiling.cache_hit:
+            self._first[signature] = (compiled, out_tree)
             _write_executable(executable, compiled, out_tree)
         return _calling(compiled, out_tree)
 
@@ -245,13 +259,17 @@ def _cpu_flags() -> str:
 
 
 def _executable_path(exported_path: Path, device: Any) -> Path:
-    """Where one device's executable of an exported program is kept. An executable is
-    machine code for one device of one machine: the name holds the device, the backend's
-    version, ``XLA_FLAGS`` and (on a CPU) the processor's instruction set, so that a store
-    shared between machines never runs another's code."""
-    host = _cpu_flags() if device.platform == "cpu" else ""
+    """Where an exported program's executable is kept. An executable is machine code for one
+    machine: the name holds the backend's version, ``XLA_FLAGS`` and (on a CPU) the
+    processor's instruction set, so that a store shared between machines never runs another's
+    code, and, off the CPU, the device (a CPU's executable is loaded for any of its devices:
+    ``load_for``)."""
+    if device.platform == "cpu":
+        host, where = _cpu_flags(), ()
+    else:
+        host, where = "", (device.process_index, device.id)
     text = repr((
-        exported_path.name, device.process_index, device.id, device.client.platform_version,
+        exported_path.name, *where, device.client.platform_version,
         os.environ.get("XLA_FLAGS", ""), host, machine.machine(),
     ))  # fmt: skip
     digest = hashlib.sha256(text.encode()).hexdigest()[:32]
@@ -266,9 +284,12 @@ def _read_executable(path: Path, device: Any) -> tuple[Any, Any] | None:
     try:
         with open(path, "rb") as file:
             blob, in_tree, flat_out_tree, out_tree = pickle.load(file)
-        compiled = serialize_executable.deserialize_and_load(
-            blob, in_tree, flat_out_tree, backend=device.client, execution_devices=[device]
-        )
+        if device.platform == "cpu":
+            compiled = _load_serialized(blob, in_tree, flat_out_tree, device)
+        else:
+            compiled = serialize_executable.deserialize_and_load(
+                blob, in_tree, flat_out_tree, backend=device.client, execution_devices=[device]
+            )
         return compiled, out_tree
     except FileNotFoundError:
         return None
@@ -290,3 +311,89 @@ def _write_executable(path: Path, compiled: Any, out_tree: Any) -> None:
         os.replace(temporary, path)
     except Exception as error:  # an executable that cannot be kept is compiled next time
         log.warning("jaxdqn: could not keep the executable in %s (%s)", path, error)
+
+
+# -- one compile for every CPU device of a process ----------------------------------------------
+
+
+def load_for(compiled: Any, device: Any) -> Any | None:
+    """``compiled`` (a fresh compile for one CPU device) loaded to run on ``device``, another
+    CPU device of the same process: the same machine code, retargeted, no compile. None off
+    the CPU, or where it cannot be done (a JAX whose serialized form differs): the caller
+    compiles then."""
+    if device.platform != "cpu":
+        return None
+    from jax.experimental import serialize_executable
+
+    try:
+        return _load_serialized(*serialize_executable.serialize(compiled), device)
+    except Exception as error:  # a JAX whose private form changed: compile instead
+        log.info("jaxdqn: an executable could not be loaded for %s (%s); compiling", device, error)
+        return None
+
+
+def _load_serialized(blob: bytes, in_tree: Any, out_tree: Any, device: Any) -> Any:
+    """``serialize_executable.deserialize_and_load`` for one CPU device, whichever device the
+    executable was compiled for. XLA bakes the compile's device into the executable, and
+    ``deserialize_and_load`` keeps it (a buffer on ``cpu:1`` is then refused by the replica
+    "assigned to device cpu:0"), so the executable is loaded with a device assignment of
+    ``device`` and every device the pickled form names becomes ``device``. Written against
+    ``serialize_executable``'s own unpickler (jax 0.10); ``load_for`` falls back to a compile
+    where that changes, and tests/run/test_programs.py fails so that it is seen."""
+    import io
+
+    import numpy as np
+    from jax._src.lib import xla_client
+    from jax.experimental import serialize_executable
+
+    class OnDevice(serialize_executable._JaxPjrtUnpickler):
+        def persistent_load(self, pid: Any) -> Any:
+            if pid[0] == "device":
+                return device
+            if pid[0] == "exec":
+                options = xla_client.CompileOptions()
+                options.device_assignment = xla_client.DeviceAssignment.create(
+                    np.array([[device.id]])
+                )
+                return self.backend.deserialize_executable(
+                    pid[1], xla_client.DeviceList((device,)), options
+                )
+            return super().persistent_load(pid)
+
+    unloaded, args_info, no_kwargs = OnDevice(io.BytesIO(blob), device.client, [device]).load()
+    return jax.stages.Compiled(
+        unloaded.load(), [], in_tree.unflatten(args_info), out_tree, no_kwargs=no_kwargs
+    )
+
+
+class CompiledOnce:
+    """``jitted`` run on several CPU devices of a process, compiled once per argument
+    signature: the first device's call compiles it, each further device loads that
+    executable (``load_for``). Off the CPU, after a compile the persistent cache served
+    (which XLA:CPU cannot serialize again), or where loading fails, a device compiles its own
+    as ``jitted`` would. Called as ``jitted`` is, from one thread per device
+    (``devices.on_each_device``)."""
+
+    def __init__(self, jitted: Callable):
+        self.jitted = jitted
+        self._calls: dict[tuple, Any] = {}
+        self._first: dict[tuple, Any] = {}
+        self._lock = threading.Lock()
+
+    def __call__(self, *args: Any) -> Any:
+        leaves, in_tree = jax.tree.flatten(args)
+        device = next(iter(leaves[0].devices()))
+        signature = (in_tree, tuple((x.shape, x.dtype) for x in leaves))
+        with self._lock:
+            compiled = self._calls.get((signature, device))
+            if compiled is None:
+                first = self._first.get(signature)
+                compiled = None if first is None else load_for(first, device)
+                if compiled is None:
+                    _watch_cache_hits()
+                    _compiling.cache_hit = False
+                    compiled = self.jitted.lower(*args).compile()
+                    if first is None and not _compiling.cache_hit:
+                        self._first[signature] = compiled
+                self._calls[signature, device] = compiled
+        return compiled(*args)
