@@ -87,7 +87,7 @@ def tiny_game(tmp_path_factory):
     out = tmp_path_factory.mktemp("rainbow") / "breakout"
     real_train_arm = rainbow_minatar.train_arm
     trained: dict[str, list[str]] = {"first": [], "resumed": []}
-    shared = []
+    shared, interrupted = [], {}
 
     def train_arm(outputs, arm, config, game, seeds, progress, phase):
         if phase == "first" and len(trained["first"]) == 3:
@@ -107,17 +107,30 @@ def tiny_game(tmp_path_factory):
                 )  # fmt: skip
             except KeyboardInterrupt:
                 assert phase == "first" and not (out / "summary.md").exists()
-    return out, trained
+                interrupted["arms"] = list(pd.read_csv(out / "per_seed.csv")["arm"].unique())
+                interrupted["curve"] = list(pd.read_csv(out / "curve.csv").columns)
+                interrupted["summary"] = rainbow_minatar.summarize(out)
+    return out, trained, interrupted
 
 
 def test_a_resumed_game_reuses_its_finished_arms(tiny_game):
-    _, trained = tiny_game
+    _, trained, _ = tiny_game
     assert trained["first"] == ["dqn", "rainbow", "no_per"]
     assert trained["resumed"] == list(rainbow_minatar.ARMS)[3:]
 
 
+def test_an_interrupted_game_holds_the_tables_of_its_finished_arms(tiny_game):
+    _, _, interrupted = tiny_game
+    assert interrupted["arms"] == ["dqn", "rainbow", "no_per"]
+    assert "no_per_mean" in interrupted["curve"] and "no_c51_mean" not in interrupted["curve"]
+    text = interrupted["summary"]
+    later = [rainbow_minatar.ARMS[a] for a in list(rainbow_minatar.ARMS)[3:]]
+    assert f"**Not trained yet:** {', '.join(later)}." in text
+    assert "| Rainbow without prioritized replay | " in text  # its verdict row
+
+
 def test_a_tiny_game_writes_every_promised_file(tiny_game):
-    out, _ = tiny_game
+    out, _, _ = tiny_game
     per_seed = pd.read_csv(out / "per_seed.csv")
     assert list(per_seed["arm"].unique()) == list(rainbow_minatar.ARMS)
     assert (per_seed.groupby("arm").size() == SEEDS).all()
@@ -139,3 +152,4 @@ def test_a_tiny_game_writes_every_promised_file(tiny_game):
     assert "no interval under 5 seeds" in text
     assert rainbow_minatar.PAPER_FINDINGS["breakout"]["no_n_step"] in text
     assert text == rainbow_minatar.summarize(out)
+    assert "Not trained yet" not in text

@@ -145,8 +145,11 @@ def resolve_options(game: str | None = None) -> dict[str, str]:
 
 
 def run(out: Outputs, seeds: int, scale: str, progress: bool, game: str = DEFAULT_GAME) -> None:
-    """Train every arm (a finished one is loaded), then write ``per_seed.csv``,
-    ``curve.csv``, ``curve.png`` and ``summary.md``.
+    """Train every arm (a finished one is loaded), writing ``per_seed.csv``, ``curve.csv``
+    and ``curve.png`` again as each arm finishes (the finished arms so far: a game takes
+    several sessions on a CPU, and each arm can be read, and committed, when it is done),
+    then ``summary.md``, which marks the game finished (``summarize`` writes the same text
+    for the arms finished so far).
 
     Each arm is saved under ``runs/<arm>`` as soon as it finishes, and checkpoints into
     ``checkpoints/<arm>`` while it trains, so ``--resume`` continues an interrupted game.
@@ -158,19 +161,20 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool, game: str = DEFAUL
         out.record["environment"] = environment
         out.record["measure"] = f"mean return of each seed's final {WINDOW} training episodes"
         out.record["paper_frames"] = PAPER_FRAMES
-    results = {}
+    results, curves = {}, {}
     for arm, config in configs.items():
         results[arm] = out.train_run(
             arm, lambda a=arm, c=config: train_arm(out, a, c, game, seeds, progress)
         )
         out.remove_checkpoint(f"checkpoints/{arm}")
+        curves[arm] = minatar.moving_average_curves(results[arm])
+        per_seed = per_seed_table(results)
+        out.write_csv("per_seed.csv", per_seed)
+        frames = next(iter(curves.values()))[0]
+        by_arm = {a: c for a, (_, c) in curves.items()}
+        out.write_csv("curve.csv", curve_table(frames, by_arm))
+        out.save_figure(curve_figure(game, frames, by_arm), "curve.png")
     _remove_empty(out.dir / "checkpoints")
-    per_seed = per_seed_table(results)
-    out.write_csv("per_seed.csv", per_seed)
-    curves = {arm: minatar.moving_average_curves(r) for arm, r in results.items()}
-    frames = next(iter(curves.values()))[0]
-    out.write_csv("curve.csv", curve_table(frames, {a: c for a, (_, c) in curves.items()}))
-    out.save_figure(curve_figure(game, frames, {a: c for a, (_, c) in curves.items()}), "curve.png")
     out.write_text("summary.md", summary(game, scale, configs, per_seed, environment))
 
 
@@ -297,8 +301,9 @@ def summary(
     game: str, scale: str, configs: dict[str, DQNConfig], per_seed: pd.DataFrame, environment
 ) -> str:
     score = f"final_{WINDOW}_episodes_mean"
-    frames = configs["rainbow"].total_timesteps
+    frames = next(iter(configs.values())).total_timesteps
     seeds = per_seed.groupby("arm").size().max()
+    missing = [ARMS[arm] for arm in ARMS if arm not in set(per_seed["arm"])]
     arms = [
         f"| {ARMS[arm]} | {minatar.spread(rows[score].to_numpy())} | "
         f"{minatar.spread(rows['all_episodes_mean'].to_numpy())} | {int(rows['diverged'].sum())} |"
@@ -326,6 +331,16 @@ def summary(
         "`presets.REVISITING_RAINBOW` and `presets.REVISITING_DQN` at this budget, each "
         "ablation one component off (`rainbow_minatar.arm_configs`; `experiment.json` holds "
         "every arm's config).",
+        *(
+            [
+                "",
+                f"**Not trained yet:** {', '.join(missing)}. This summary is of the arms "
+                "above (`rainbow_minatar.summarize` on the game's directory); `--resume` "
+                "trains the rest.",
+            ]
+            if missing
+            else []
+        ),
         "",
         f"| arm | final {WINDOW} episodes, mean ± std [95% CI] | all episodes (Revisiting "
         "Rainbow's iteration mean) | diverged seeds |",
@@ -373,8 +388,8 @@ def _scale_note(scale: str) -> str:
 
 
 def summarize(directory: str | Path) -> str:
-    """``summary.md``'s text from a finished game's ``experiment.json`` and ``per_seed.csv``
-    (this version's rule), without training."""
+    """``summary.md``'s text from a game's ``experiment.json`` and ``per_seed.csv`` (this
+    version's rule), without training; of the arms finished so far where the game is not."""
     directory = Path(directory)
     saved = json.loads((directory / "experiment.json").read_text())
     configs = {arm: DQNConfig.from_dict(run["config"]) for arm, run in saved["runs"].items()}
