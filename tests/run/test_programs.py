@@ -141,8 +141,8 @@ def test_the_key_is_the_config_and_the_environment_and_none_for_unknown_code(tmp
 def test_two_cpu_devices_compile_each_program_once_and_run_the_same_bits(tmp_path, monkeypatch):
     """Two seeds in groups of one, one per CPU device: each program is compiled once, for
     the first device, and loaded for the second (from the store's executable, or
-    ``programs.load_for`` with the compilation cache off); every way gives the bits of a
-    compile per device (the plain ``jit``, which the compilation cache keeps per device)."""
+    ``programs.load_for`` with the compilation cache off); every way gives the bits of both
+    seeds trained on the first device alone (no executable loaded elsewhere)."""
     from jax._src import compiler
 
     if len(jax.devices()) < 2 or jax.devices()[0].platform != "cpu":
@@ -159,9 +159,9 @@ def test_two_cpu_devices_compile_each_program_once_and_run_the_same_bits(tmp_pat
     monkeypatch.setattr(jax.stages.Lowered, "compile", counted)
     monkeypatch.setattr(compiler, "_cache_read", lambda *args, **kwargs: (None, None))
 
-    with monkeypatch.context() as patch:  # a compile per device: the cache on, no stored program
+    with monkeypatch.context() as patch:  # one device, the plain jit
         patch.setattr(programs, "plan_key", lambda *args: None)
-        per_device = jaxdqn.train(config, "Tank-v0", seeds=2, progress=False)
+        alone = jaxdqn.train(config, "Tank-v0", seeds=2, progress=False, devices=jax.devices()[:1])
 
     store = tmp_path / "programs"
     monkeypatch.setattr(programs, "store_dir", lambda: store)
@@ -185,7 +185,7 @@ def test_two_cpu_devices_compile_each_program_once_and_run_the_same_bits(tmp_pat
     uncached = jaxdqn.train(config, "Tank-v0", seeds=2, progress=False)
     assert len(compiled) == len(set(compiled)) == 2 and loaded == [1, 1], (compiled, loaded)
     for result in (stored, again, uncached):
-        _assert_same(per_device, result)
+        _assert_same(alone, result)
 
 
 FOUR_DEVICES = r"""
