@@ -147,7 +147,7 @@ def resolve_options(game: str | None = None) -> dict[str, str]:
 def run(out: Outputs, seeds: int, scale: str, progress: bool, game: str = DEFAULT_GAME) -> None:
     """Train every arm (a finished one is loaded), writing ``per_seed.csv``, ``curve.csv``
     and ``curve.png`` again as each arm finishes (the finished arms so far: a game takes
-    several sessions on a CPU, and each arm can be read, and committed, when it is done),
+    many hours on a CPU, and each arm can be read when it is done),
     then ``summary.md``, which marks the game finished (``summarize`` writes the same text
     for the arms finished so far).
 

@@ -25,7 +25,8 @@ program for itself. On the CPU, where every device of a process is the same proc
 program is compiled once and its executable loaded for each further device (``load_for``): a
 cold run on two devices compiles each program once, not twice (64 Tank seeds: XLA's compiles
 summed 7.7-8.4 s against 23.5-24.7 s; docs/benchmarks.md, *Against Stable-Baselines3*).
-``CompiledOnce`` does it for a plain ``jit``, ``StoredProgram`` for the programs it stores;
+``CompiledOnce`` does it for a plain ``jit``; ``StoredProgram`` keeps one executable per
+program on the CPU, which the next device (under the same lock) reads and loads;
 every device runs the same machine code, so a seed's numbers stay those of a per-device
 compile (tests/run/test_programs.py).
 
@@ -122,7 +123,6 @@ class StoredProgram:
     def __init__(self, jitted: Callable, name: str, base_key: str, donate: bool):
         self.jitted, self.name, self.base_key, self.donate = jitted, name, base_key, donate
         self._calls: dict[tuple, Callable] = {}
-        self._first: dict[tuple, tuple[Any, Any]] = {}  # signature -> (a fresh compile, out tree)
         self._lock = threading.Lock()  # each device's thread calls it (devices.on_each_device)
 
     def __call__(self, *args: Any) -> Any:
@@ -156,9 +156,6 @@ class StoredProgram:
         kept = _read_executable(executable, device)
         if kept is not None:
             return _calling(*kept)
-        first = self._first.get(signature)
-        if first is not None and (loaded_here := load_for(first[0], device)) is not None:
-            return _calling(loaded_here, first[1])
         loaded = _read(path)
         if loaded is None:
             try:
@@ -182,7 +179,6 @@ class StoredProgram:
         # XLA:CPU cannot serialize again an executable it loaded from the compilation cache
         # (its kernels are missing when that copy is loaded): only a fresh compile is kept.
         if not _compiling.cache_hit:
-            self._first[signature] = (compiled, out_tree)
             _write_executable(executable, compiled, out_tree)
         return _calling(compiled, out_tree)
 
