@@ -158,3 +158,27 @@ def test_concatenate_rejoins_selected_seeds_and_refuses_other_settings(saved):
         parts[1], config=dataclasses.replace(whole.config, seed_group_size=1)
     )  # another seed group: the same bits, so the same setting
     assert TrainResult.concatenate([parts[0], grouped]).config == whole.config
+
+
+def test_the_versions_name_the_source_that_ran():
+    """A saved run's versions name jaxdqn's source: its digest, and in a git checkout the
+    commit it is imported from, so a result can be traced to the code that made it."""
+    import subprocess
+    from pathlib import Path
+
+    from jaxdqn.run.programs import source_digest
+
+    versions = results.library_versions()
+    assert versions["jaxdqn_source"] == source_digest()
+    package = Path(results.__file__).resolve().parents[1]
+    tracked = subprocess.run(
+        ["git", "-C", str(package), "ls-files", "--error-unmatch", "__init__.py"],
+        capture_output=True,
+    )
+    if tracked.returncode != 0:
+        assert "jaxdqn_commit" not in versions
+        return
+    head = subprocess.run(
+        ["git", "-C", str(package), "rev-parse", "HEAD"], capture_output=True, text=True
+    ).stdout.strip()
+    assert versions["jaxdqn_commit"] in (head, head + "+modified")

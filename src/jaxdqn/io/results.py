@@ -3,7 +3,8 @@
 A saved run is a directory of files that load without executing code (no pickle):
 
 - ``run.json``: environment id, seeds, the resolved ``DQNConfig``, wall time, format version;
-- ``versions.json``: Python, jax, flax, optax, gymnasium and jaxdqn versions;
+- ``versions.json``: Python, jax, flax, optax, gymnasium and jaxdqn versions, and jaxdqn's
+  source digest and git commit (``library_versions``);
 - ``metrics.npz``: every per-seed array (``numpy.load(..., allow_pickle=False)``);
 - ``params.msgpack``: the final network parameters of every seed (flax's msgpack);
 - ``manifest.json``: the SHA-256 of each file above, written last.
@@ -16,11 +17,13 @@ truncated or changed.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import io
 import json
 import os
 import platform
+import subprocess
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -506,13 +509,48 @@ def _parse_json(path: Path, data: bytes) -> Any:
 
 
 def library_versions() -> dict[str, str]:
+    """The versions a saved run records: Python, the platform, the libraries, and jaxdqn's
+    source itself (``jaxdqn_source``: the digest the program store keys on, which tells two
+    checkouts of one version apart; ``jaxdqn_commit``: the git commit where jaxdqn is
+    imported from a checkout, with ``+modified`` where its files differ from that commit)."""
+    from jaxdqn.run.programs import source_digest
+
     versions = {"python": platform.python_version(), "platform": platform.platform()}
     for package in ("jaxdqn", "jax", "jaxlib", "flax", "optax", "chex", "gymnasium", "numpy"):
         try:
             versions[package] = metadata.version(package)
         except metadata.PackageNotFoundError:
             versions[package] = "not installed"
+    versions["jaxdqn_source"] = source_digest()
+    commit = source_commit()
+    if commit is not None:
+        versions["jaxdqn_commit"] = commit
     return versions
+
+
+@functools.cache
+def source_commit() -> str | None:
+    """The git commit of the checkout jaxdqn's package is imported from (``+modified`` where
+    the package's files differ from it), or None: not a git checkout, the package not tracked
+    in it (a wheel installed into a venv inside some repository), or no git."""
+    package = Path(__file__).resolve().parents[1]
+
+    def git(*args: str) -> str | None:
+        try:
+            done = subprocess.run(
+                ["git", "-C", str(package), *args], capture_output=True, text=True, timeout=10
+            )
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return done.stdout.strip() if done.returncode == 0 else None
+
+    if git("ls-files", "--error-unmatch", "__init__.py") is None:
+        return None
+    head = git("rev-parse", "HEAD")
+    if not head:
+        return None
+    changes = git("status", "--porcelain", "--untracked-files=no", "--", ".")
+    return head + ("+modified" if changes else "")
 
 
 def _setting(config: DQNConfig) -> dict[str, Any]:
