@@ -109,12 +109,23 @@ def test_a_non_finite_update_freezes_the_seed_and_marks_it(plan):
     step = learner.Transition(
         obs, obs, jnp.full((CONFIG.num_envs,), jnp.inf), jnp.array([False]), jnp.array([False])
     )
+    finite = step.replace(reward=jnp.zeros((CONFIG.num_envs,)))
+    calm = _state(plan)
     for t in range(12):
         state = learner.store(plan, state, jnp.int32(t), action, step)
+        calm = learner.store(plan, calm, jnp.int32(t), action, finite)
     frozen, loss, _ = learner.learn(plan, state, jax.random.key(1), jnp.int32(11))
     assert not np.isfinite(loss)
     assert bool(frozen.diverged) and int(frozen.diverged_step) == 12 * CONFIG.num_envs
     jax.tree.map(np.testing.assert_array_equal, frozen.params, state.params)
+    # Frozen for good: a later finite update is not applied, whatever optimizer state the
+    # non-finite one left.
+    later, loss, _ = learner.learn(
+        plan, frozen.replace(buffer=calm.buffer), jax.random.key(2), jnp.int32(12)
+    )
+    assert np.isfinite(loss)
+    assert bool(later.diverged) and int(later.diverged_step) == 12 * CONFIG.num_envs
+    jax.tree.map(np.testing.assert_array_equal, later.params, state.params)
 
 
 def test_random_warmup_acts_uniformly_until_learning_starts(plan):
