@@ -1,7 +1,8 @@
 """Small runs on every training path, saved so that two versions of jaxdqn can be compared
 bit for bit: the pure-JAX driver (Tank with double DQN and 3-step returns, CartPole with a
 dueling head, the maze with random goals and in-loop evaluation, ReachImage's conv network,
-MinAtar Breakout under ``presets.MINATAR``), the host driver (Gymnasium's CartPole) and a
+MinAtar Breakout under ``presets.MINATAR`` and ``presets.REVISITING_RAINBOW``: C51, prioritized
+replay, noisy nets, dueling, double, 3-step), the host driver (Gymnasium's CartPole) and a
 sweep (learning rate × γ vmapped). Every seed's parameters, returns and losses go into one
 ``.npz``.
 
@@ -54,6 +55,10 @@ def train_all() -> dict[str, np.ndarray]:
         "gymnax:Breakout-MinAtar", sticky_action_prob=0.1, use_minimal_action_set=False
     )
     keep("minatar", jaxdqn.train(minatar, breakout, seeds=2, **run))
+    rainbow = presets.REVISITING_RAINBOW.replace(
+        total_timesteps=1500, learning_starts=500, buffer_size=1500
+    )
+    keep("rainbow", jaxdqn.train(rainbow, breakout, seeds=2, **run))
     host = small.replace(total_timesteps=1500)
     keep("host", jaxdqn.train(host, "gymnasium:CartPole-v1", seeds=2, **run))
     grid = {"learning_rate": [1e-4, 1e-3], "gamma": [0.9, 0.99]}
