@@ -1,6 +1,6 @@
 """Configs users already know, as data: each a ``DQNConfig`` whose every value a test pins
-to its source (``tests/test_presets.py``). Start from one and ``replace`` what a
-run changes, e.g. ``presets.CLEANRL.replace(total_timesteps=100_000)``."""
+to its source (``tests/test_presets.py``, ``tests/test_rainbow_presets.py``). Start from one
+and ``replace`` what a run changes, e.g. ``presets.CLEANRL.replace(total_timesteps=100_000)``."""
 
 from __future__ import annotations
 

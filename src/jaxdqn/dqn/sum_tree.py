@@ -8,9 +8,9 @@ Writes differ: flashbax adds each leaf's change to its ancestors (``set_batch_bi
 ``bincount`` of length ``L`` per update, and rounding that accumulates over millions of
 updates); here each ancestor is recomputed from its two children, so the tree is always
 the exact float32 sum of its leaves and a write costs ``O(K log L)`` for ``K`` leaves.
-Measured against flashbax 0.1.3 on a shared 2-core CPU (500k leaves, 256 per call, jitted):
-a write 1.19 ms against ``set_batch_bincount``'s 1.28 ms (``set_batch_scan``: 4.5 ms), a
-draw of 256 0.21 ms against 0.17 ms; close enough that exact sums and no dependency decide.
+At flashbax's benchmark sizes its tree is as fast or up to 1.5× faster; jaxdqn keeps this
+one, sized per seed and checkpointed with the buffer, because at Rainbow's sizes the tree is
+not where the time goes (docs/benchmarks.md#rainbow, ``benchmarks/rainbow_throughput.py``).
 """
 
 from __future__ import annotations

@@ -367,8 +367,6 @@ def summary(
         "- without C51: jaxdqn's expected-value DQN with the other components on, the squared "
         "loss and |δ| priorities, as Revisiting Rainbow's `JaxDQNAgentNew` would run it; the "
         "repository has no gin for this arm",
-        "- jaxdqn scales the uint8 observations by 1/255; Revisiting Rainbow feeds MinAtar's "
-        "0/1 floats (the same numbers)",
         "",
         _scale_note(scale),
         "",
