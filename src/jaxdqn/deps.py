@@ -1,4 +1,5 @@
 """Optional dependencies: is an extra's package there, and inside the bounds jaxdqn declares?
+And jaxdqn's own source: its digest and the git commit it is imported from.
 
 The bounds are read from jaxdqn's own installed metadata (``pyproject.toml``'s extras), so they
 are written once. ``require_extra`` raises ``DependencyError`` naming the package, the version
@@ -8,7 +9,10 @@ installed and the bound or extra that fixes it, before anything is built.
 from __future__ import annotations
 
 import functools
+import hashlib
+import subprocess
 from importlib import metadata
+from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
@@ -114,3 +118,39 @@ def describe_failure(extra: str, packages: tuple[str, ...], what: str, error: Ba
         f"jaxdqn[{extra}] was tested with the versions in requirements/tested.txt: "
         f"pip install 'jaxdqn[{extra}]' -c requirements/tested.txt"
     )
+
+
+@functools.cache
+def source_digest() -> str:
+    """A digest of every module of the installed jaxdqn package (the program store's key and
+    a saved run's ``jaxdqn_source``)."""
+    root = Path(__file__).resolve().parent
+    digest = hashlib.sha256()
+    for path in sorted(root.rglob("*.py")):
+        digest.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
+    return digest.hexdigest()
+
+
+@functools.cache
+def source_commit() -> str | None:
+    """The git commit of the checkout jaxdqn's package is imported from (``+modified`` where
+    the package's files differ from it), or None: not a git checkout, the package not tracked
+    in it (a wheel installed into a venv inside some repository), or no git."""
+    package = Path(__file__).resolve().parent
+
+    def git(*args: str) -> str | None:
+        try:
+            done = subprocess.run(
+                ["git", "-C", str(package), *args], capture_output=True, text=True, timeout=10
+            )
+        except (OSError, subprocess.SubprocessError):
+            return None
+        return done.stdout.strip() if done.returncode == 0 else None
+
+    if git("ls-files", "--error-unmatch", "__init__.py") is None:
+        return None
+    head = git("rev-parse", "HEAD")
+    if not head:
+        return None
+    changes = git("status", "--porcelain", "--untracked-files=no", "--", ".")
+    return head + ("+modified" if changes else "")

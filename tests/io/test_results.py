@@ -166,7 +166,7 @@ def test_the_versions_name_the_source_that_ran():
     import subprocess
     from pathlib import Path
 
-    from jaxdqn.run.programs import source_digest
+    from jaxdqn.deps import source_digest
 
     versions = results.library_versions()
     assert versions["jaxdqn_source"] == source_digest()

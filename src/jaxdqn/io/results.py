@@ -17,13 +17,11 @@ truncated or changed.
 from __future__ import annotations
 
 import dataclasses
-import functools
 import hashlib
 import io
 import json
 import os
 import platform
-import subprocess
 from importlib import metadata
 from pathlib import Path
 from typing import Any
@@ -31,6 +29,7 @@ from typing import Any
 import numpy as np
 
 from jaxdqn.config import DQNConfig
+from jaxdqn.deps import source_commit, source_digest
 from jaxdqn.io.rundir import atomic_write, record
 
 FORMAT_VERSION = 1
@@ -513,8 +512,6 @@ def library_versions() -> dict[str, str]:
     source itself (``jaxdqn_source``: the digest the program store keys on, which tells two
     checkouts of one version apart; ``jaxdqn_commit``: the git commit where jaxdqn is
     imported from a checkout, with ``+modified`` where its files differ from that commit)."""
-    from jaxdqn.run.programs import source_digest
-
     versions = {"python": platform.python_version(), "platform": platform.platform()}
     for package in ("jaxdqn", "jax", "jaxlib", "flax", "optax", "chex", "gymnasium", "numpy"):
         try:
@@ -526,31 +523,6 @@ def library_versions() -> dict[str, str]:
     if commit is not None:
         versions["jaxdqn_commit"] = commit
     return versions
-
-
-@functools.cache
-def source_commit() -> str | None:
-    """The git commit of the checkout jaxdqn's package is imported from (``+modified`` where
-    the package's files differ from it), or None: not a git checkout, the package not tracked
-    in it (a wheel installed into a venv inside some repository), or no git."""
-    package = Path(__file__).resolve().parents[1]
-
-    def git(*args: str) -> str | None:
-        try:
-            done = subprocess.run(
-                ["git", "-C", str(package), *args], capture_output=True, text=True, timeout=10
-            )
-        except (OSError, subprocess.SubprocessError):
-            return None
-        return done.stdout.strip() if done.returncode == 0 else None
-
-    if git("ls-files", "--error-unmatch", "__init__.py") is None:
-        return None
-    head = git("rev-parse", "HEAD")
-    if not head:
-        return None
-    changes = git("status", "--porcelain", "--untracked-files=no", "--", ".")
-    return head + ("+modified" if changes else "")
 
 
 def _setting(config: DQNConfig) -> dict[str, Any]:

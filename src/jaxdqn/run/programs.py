@@ -52,6 +52,8 @@ from typing import Any
 
 import jax
 
+from jaxdqn.deps import source_digest
+
 log = logging.getLogger("jaxdqn")
 
 #: Changes when the file layout does: a file of another version is never read.
@@ -74,16 +76,6 @@ def store_dir() -> Path | None:
     if not directory or not jax.config.jax_enable_compilation_cache:
         return None
     return Path(directory) / "programs"
-
-
-@functools.cache
-def source_digest() -> str:
-    """A digest of every module of the installed jaxdqn package."""
-    root = Path(__file__).resolve().parents[1]
-    digest = hashlib.sha256()
-    for path in sorted(root.rglob("*.py")):
-        digest.update(str(path.relative_to(root)).encode() + b"\0" + path.read_bytes() + b"\0")
-    return digest.hexdigest()
 
 
 @functools.cache
