@@ -301,15 +301,9 @@ def guarded_update(
     with_errors: bool = False,
 ) -> tuple[Any, ...]:
     """:func:`gradient_update`, applied only where its loss and gradient norm are finite and
-    the seed is not ``frozen`` (elsewhere the params come back as they went in). Returns the
-    params, the optimizer state, the loss, the mean Q and whether the loss and gradient norm
-    were finite.
-
-    A seed whose update is not applied is frozen from then on (:func:`learn`), so its
-    optimizer state is never applied again: it comes back as the update left it, because
-    keeping the old one made XLA copy the moments on every update (5.2 MB a seed for
-    ``presets.REVISITING_RAINBOW`` on Breakout; docs/benchmarks.md#training-throughput).
-    RMSProp's old state is still kept (below).
+    the seed is not ``frozen`` (elsewhere the params and optimizer state come back as they
+    went in). Returns the params, the optimizer state, the loss, the mean Q and whether the
+    loss and gradient norm were finite.
 
     The test is on the loss and the gradients, known before the optimizer runs, so the
     select fuses into the update's own loop. Testing the new parameters instead costs a
@@ -332,13 +326,13 @@ def guarded_update(
     if frozen is None:
         return new_params, new_opt_state, loss, q_mean, finite, *extra
     keep = finite & ~frozen
-    if c.optimizer == "rmsprop":
-        # Without this select XLA fuses RMSProp's update another way, which changes
-        # presets.MINATAR's results in their last bits: the committed MinAtar runs keep it.
-        new_opt_state = _select(keep, new_opt_state, opt_state)
+    # A frozen seed never applies its optimizer state again, and keeping the old one makes XLA
+    # copy the moments on every update; but without this select XLA fuses the update another
+    # way in each program, so train and make_train differ in the last bits
+    # (docs/benchmarks.md#training-throughput).
     return (
         _select(keep, new_params, params),
-        new_opt_state,
+        _select(keep, new_opt_state, opt_state),
         loss,
         q_mean,
         finite,
