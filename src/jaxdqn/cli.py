@@ -195,6 +195,19 @@ def build_parser() -> argparse.ArgumentParser:
         help="minatar, minatar-sweep and rainbow-minatar: breakout (default), space_invaders, "
         "asterix or freeway (rainbow-minatar: breakout or space_invaders)",
     )
+    experiment.add_argument(
+        "--arms",
+        default=None,
+        help="rainbow-minatar: the arms to train, with commas (default all: dqn, rainbow, "
+        "no_per, no_n_step, no_c51, no_noisy, no_dueling, no_double)",
+    )
+    experiment.add_argument(
+        "--first-seed",
+        type=int,
+        default=None,
+        help="rainbow-minatar: the first of the run's seeds (default 0); with --arms, one "
+        "part of a game, which rainbow_minatar.combine joins to the others",
+    )
     experiment.add_argument("--out", required=True, help="output directory")
     experiment.add_argument(
         "--overwrite", action="store_true", help="replace a finished experiment"
@@ -718,7 +731,15 @@ def _experiment(args: argparse.Namespace) -> int:
             resume=args.resume,
             progress=not args.quiet,
             tensorboard=args.tensorboard,
-            **({} if args.game is None else {"game": args.game}),
+            **{
+                option: value
+                for option, value in (
+                    ("game", args.game),
+                    ("arms", args.arms),
+                    ("first_seed", args.first_seed),
+                )
+                if value is not None
+            },
         )
     except KeyboardInterrupt:
         print(

@@ -44,7 +44,11 @@ DESCRIPTIONS: dict[str, str] = {
     "rainbow-minatar": "Revisiting Rainbow's MinAtar ablation: Rainbow without each part (--game)",
 }
 #: Options only some experiments take, and which: ``run_experiment(..., game="asterix")``.
-OPTIONS: dict[str, tuple[str, ...]] = {"game": ("minatar", "rainbow-minatar", "minatar-sweep")}
+OPTIONS: dict[str, tuple[str, ...]] = {
+    "game": ("minatar", "rainbow-minatar", "minatar-sweep"),
+    "arms": ("rainbow-minatar",),
+    "first_seed": ("rainbow-minatar",),
+}
 
 
 def available() -> list[str]:
@@ -71,7 +75,7 @@ def run_experiment(
     resume: bool = False,
     progress: bool = True,
     tensorboard: str | Path | None = None,
-    **options: str,
+    **options: str | int,
 ) -> Path:
     """Run experiment ``name`` into directory ``out``; returns the directory.
 

@@ -27,6 +27,7 @@ else "no difference detected".
 
 from __future__ import annotations
 
+import gzip
 import json
 import math
 import warnings
@@ -136,26 +137,65 @@ def arm_configs(game: str, scale: str) -> dict[str, DQNConfig]:
     }
 
 
-def resolve_options(game: str | None = None) -> dict[str, str]:
-    """The options ``run`` takes, checked before any work: ``game``, one of ``GAMES``."""
+def resolve_options(
+    game: str | None = None, arms: str | list[str] | None = None, first_seed: int | None = None
+) -> dict:
+    """The options ``run`` takes, checked before any work: ``game``, one of ``GAMES``;
+    ``arms``, some of ``ARMS`` (a list, or one string with commas; default all), trained in
+    ``ARMS``'s order; ``first_seed``, the first of the run's consecutive seeds (default 0).
+
+    ``arms`` and ``first_seed`` make a part of a game: a game's arms over its seeds can be
+    trained as several parts, on several machines, and ``combine`` joins them (a seed's bits
+    do not depend on the seeds trained beside it)."""
     game = DEFAULT_GAME if game is None else game
     if game not in GAMES:
         raise ValueError(f"game must be one of {', '.join(GAMES)}, got {game!r}")
-    return {"game": game}
+    chosen = list(ARMS) if arms is None else arms
+    if isinstance(chosen, str):
+        chosen = [a.strip() for a in chosen.split(",")]
+    if not isinstance(chosen, list | tuple) or not chosen:
+        raise ValueError(f"arms must name at least one of {', '.join(ARMS)}, got {arms!r}")
+    unknown = [a for a in chosen if a not in ARMS]
+    if unknown:
+        raise ValueError(f"arms: {unknown[0]!r} is not an arm; the arms: {', '.join(ARMS)}")
+    if len(set(chosen)) != len(chosen):
+        raise ValueError(f"arms: {arms!r} names an arm twice")
+    first = 0 if first_seed is None else first_seed
+    if isinstance(first, bool) or not isinstance(first, int) or not 0 <= first < 2**31:
+        raise ValueError(f"first_seed must be an int in [0, 2**31), got {first_seed!r}")
+    return {"game": game, "arms": [a for a in ARMS if a in chosen], "first_seed": first}
 
 
-def run(out: Outputs, seeds: int, scale: str, progress: bool, game: str = DEFAULT_GAME) -> None:
-    """Train every arm (a finished one is loaded), writing ``per_seed.csv``, ``curve.csv``
-    and ``curve.png`` again as each arm finishes (the finished arms so far: a game takes
-    many hours on a CPU, and each arm can be read when it is done),
-    then ``summary.md``, which marks the game finished (``summarize`` writes the same text
-    for the arms finished so far).
+def seed_list(seeds: int, first_seed: int) -> list[int]:
+    """The run's seeds, ``first_seed .. first_seed + seeds - 1``; refused past int32."""
+    if first_seed + seeds > 2**31:
+        raise ValueError(
+            f"first_seed {first_seed} with seeds {seeds}: the last seed passes 2**31 - 1"
+        )
+    return list(range(first_seed, first_seed + seeds))
+
+
+def run(
+    out: Outputs,
+    seeds: int,
+    scale: str,
+    progress: bool,
+    game: str = DEFAULT_GAME,
+    arms: list[str] | None = None,
+    first_seed: int = 0,
+) -> None:
+    """Train every arm of ``arms`` (a finished one is loaded) over seeds ``first_seed ..``,
+    writing ``per_seed.csv``, ``episodes.csv.gz``, ``curve.csv`` and ``curve.png`` again as
+    each arm finishes (the finished arms so far: a game takes many hours on a CPU, and each
+    arm can be read when it is done), then ``summary.md``, which marks the run finished
+    (``summarize`` writes the same text for the arms finished so far).
 
     Each arm is saved under ``runs/<arm>`` as soon as it finishes, and checkpoints into
-    ``checkpoints/<arm>`` while it trains, so ``--resume`` continues an interrupted game.
+    ``checkpoints/<arm>`` while it trains, so ``--resume`` continues an interrupted run.
     """
-    game = resolve_options(game)["game"]
-    configs = arm_configs(game, scale)
+    options = resolve_options(game, arms, first_seed)
+    game, seeds = options["game"], seed_list(seeds, options["first_seed"])
+    configs = {a: c for a, c in arm_configs(game, scale).items() if a in options["arms"]}
     environment = minatar.environment_record(game, **ENV_OVERRIDES)
     if out.record is not None:  # experiment.json, written again with each sub-run
         out.record["environment"] = environment
@@ -170,6 +210,7 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool, game: str = DEFAUL
         curves[arm] = minatar.moving_average_curves(results[arm])
         per_seed = per_seed_table(results)
         out.write_csv("per_seed.csv", per_seed)
+        out.write_bytes("episodes.csv.gz", _gzip_csv(episode_table(results)))
         frames = next(iter(curves.values()))[0]
         by_arm = {a: c for a, (_, c) in curves.items()}
         out.write_csv("curve.csv", curve_table(frames, by_arm))
@@ -178,7 +219,9 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool, game: str = DEFAUL
     out.write_text("summary.md", summary(game, scale, configs, per_seed, environment))
 
 
-def train_arm(out: Outputs, arm: str, config: DQNConfig, game: str, seeds: int, progress: bool):
+def train_arm(
+    out: Outputs, arm: str, config: DQNConfig, game: str, seeds: list[int], progress: bool
+):
     """One arm, checkpointed into ``checkpoints/<arm>`` (resumed from there if it holds one)."""
     checkpoint = out.dir / "checkpoints" / arm
     record(out.dir, [f"checkpoints/{arm}/"])
@@ -190,6 +233,19 @@ def train_arm(out: Outputs, arm: str, config: DQNConfig, game: str, seeds: int, 
         checkpoint_dir=checkpoint,
         resume=(checkpoint / "latest.json").exists(),
     )
+
+
+def episode_table(results: dict) -> pd.DataFrame:
+    """Every training episode of every arm: ``arm``, ``seed``, ``episode``, ``end_frame``,
+    ``length``, ``return`` (what ``combine`` rebuilds the curves from)."""
+    return pd.concat(
+        [minatar._episodes(result).assign(arm=arm) for arm, result in results.items()],
+        ignore_index=True,
+    )[["arm", "seed", "episode", "end_frame", "length", "return"]]
+
+
+def _gzip_csv(frame: pd.DataFrame) -> bytes:
+    return gzip.compress(frame.to_csv(index=False).encode(), mtime=0)
 
 
 def _remove_empty(directory: Path) -> None:
