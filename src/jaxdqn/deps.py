@@ -121,9 +121,11 @@ def describe_failure(extra: str, packages: tuple[str, ...], what: str, error: Ba
 
 
 @functools.cache
+@functools.cache
 def source_digest() -> str:
     """A digest of every module of the installed jaxdqn package (the program store's key and
-    a saved run's ``jaxdqn_source``)."""
+    a saved run's ``jaxdqn_source``), read once per process: a run that lasts hours records
+    the source it started with, not files edited while it trained."""
     root = Path(__file__).resolve().parent
     digest = hashlib.sha256()
     for path in sorted(root.rglob("*.py")):
