@@ -153,3 +153,124 @@ def test_a_tiny_game_writes_every_promised_file(tiny_game):
     assert rainbow_minatar.PAPER_FINDINGS["breakout"]["no_n_step"] in text
     assert text == rainbow_minatar.summarize(out)
     assert "Not trained yet" not in text
+
+
+# --------------------------------------------------------------------------------------------
+# Parts of a game (--arms, --first-seed) and combine
+# --------------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        ({"arms": "rainbow,no_pre"}, "arms: 'no_pre' is not an arm"),
+        ({"arms": "dqn,dqn"}, "names an arm twice"),
+        ({"arms": ""}, "arms: '' is not an arm"),
+        ({"first_seed": -1}, "first_seed must be an int in"),
+        ({"first_seed": "3"}, "first_seed must be an int in"),
+    ],
+)
+def test_a_part_s_options_are_checked_before_any_work(tmp_path, options, match):
+    with pytest.raises(ValueError, match=match):
+        run_experiment("rainbow-minatar", tmp_path / "r", scale="tiny", **options)
+    assert not (tmp_path / "r").exists()
+
+
+def test_the_cli_passes_a_part_s_options(tmp_path, capsys):
+    from jaxdqn.cli import main
+
+    code = main(["experiment", "rainbow-minatar", "--scale", "tiny", "--arms", "dqn,bogus",
+                 "--first-seed", "2", "--out", str(tmp_path / "r")])  # fmt: skip
+    assert code == 2 and "arms: 'bogus' is not an arm" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def parts(tiny_game, tmp_path_factory):
+    """The tiny game (every arm, seeds 0-1) and two DQN parts trained for real: seeds 1-2
+    (seed 1 again) and seeds 2-3; the seed group is 2 at tiny scale, so the tiny game's
+    DQN program serves them."""
+    out, _, _ = tiny_game
+    root = tmp_path_factory.mktemp("parts")
+    for first in (1, 2):
+        run_experiment(
+            "rainbow-minatar", root / f"dqn{first}", seeds=SEEDS, scale="tiny",
+            progress=False, arms="dqn", first_seed=first,
+        )  # fmt: skip
+    return out, root / "dqn1", root / "dqn2"
+
+
+def test_a_seed_trained_in_another_part_repeats_its_bits(parts):
+    game, again, _ = parts
+    columns = ["final_100_episodes_mean", "all_episodes_mean", "train_episodes", "diverged"]
+    one = pd.read_csv(game / "per_seed.csv").query("arm == 'dqn' and seed == 1")[columns]
+    two = pd.read_csv(again / "per_seed.csv").query("seed == 1")[columns]
+    assert two.reset_index(drop=True).equals(one.reset_index(drop=True))
+    episodes = [pd.read_csv(d / "episodes.csv.gz").query("arm == 'dqn' and seed == 1")
+                .reset_index(drop=True) for d in (game, again)]  # fmt: skip
+    assert len(episodes[0]) > 0 and episodes[1].equals(episodes[0])
+    saved = json.loads((again / "experiment.json").read_text())
+    assert saved["arms"] == ["dqn"] and saved["first_seed"] == 1
+    assert saved["runs"]["dqn"]["seeds"] == [1, 2] and set(saved["runs"]) == {"dqn"}
+
+
+def test_combine_joins_parts_and_refuses_a_seed_twice(parts, tmp_path):
+    game, again, more = parts
+    with pytest.raises(ValueError, match=r"dqn seed 1 is also in parts/"):
+        rainbow_minatar.combine(tmp_path / "joined", game, again)
+    assert not (tmp_path / "joined").exists()  # refused before anything is written
+    text = rainbow_minatar.combine(tmp_path / "joined", game, more)
+    joined = tmp_path / "joined"
+    assert sorted(p.name for p in (joined / "parts").iterdir()) == [
+        "all-seeds0-1", "dqn-seeds2-3"
+    ]  # fmt: skip
+    per_seed = pd.read_csv(joined / "per_seed.csv")
+    assert per_seed.query("arm == 'dqn'")["seed"].tolist() == [0, 1, 2, 3]
+    assert per_seed.query("arm == 'rainbow'")["seed"].tolist() == [0, 1]
+    assert list(per_seed["arm"].unique()) == list(rainbow_minatar.ARMS)
+    # the joined curves are the parts' episodes read on the game's grid
+    episodes = pd.read_csv(more / "episodes.csv.gz").query("seed == 3")
+    frames = pd.read_csv(joined / "curve.csv")["frames"].to_numpy()
+    seed3 = rainbow_minatar.minatar.moving_average_curve(
+        episodes["end_frame"], episodes["return"], frames
+    )
+    curves = {a: pd.read_csv(d / "curve.csv") for a, d in (("game", game), ("joined", joined))}
+    assert np.isfinite(seed3).any()
+    assert curves["joined"]["rainbow_mean"].equals(curves["game"]["rainbow_mean"])
+    assert not curves["joined"]["dqn_mean"].equals(curves["game"]["dqn_mean"])
+    assert "**Fewer than 8 seeds yet:** DQN (4), Rainbow (2)" in text
+    assert "| `dqn-seeds2-3` | dqn | 2–3 |" in text
+    assert text == (joined / "summary.md").read_text() == rainbow_minatar.summarize(joined)
+    combined = json.loads((joined / "combined.json").read_text())
+    assert combined["arms"]["dqn"]["seeds"] == [0, 1, 2, 3]
+    # adding the same part again changes nothing; one of other bits is refused
+    assert rainbow_minatar.combine(joined, more) == text
+    altered = tmp_path / "altered"
+    altered.mkdir()
+    for name in rainbow_minatar.PART_FILES:
+        (altered / name).write_bytes((more / name).read_bytes())
+    table = pd.read_csv(altered / "per_seed.csv")
+    table.loc[0, "final_100_episodes_mean"] += 1.0
+    table.to_csv(altered / "per_seed.csv", index=False)
+    with pytest.raises(ValueError, match="parts/dqn-seeds2-3 holds another run"):
+        rainbow_minatar.combine(joined, altered)
+
+
+def test_combine_refuses_parts_of_another_setting(parts, tmp_path):
+    game, _, more = parts
+    other = tmp_path / "other"
+    other.mkdir()
+    for name in rainbow_minatar.PART_FILES:
+        (other / name).write_bytes((more / name).read_bytes())
+    saved = json.loads((other / "experiment.json").read_text())
+    saved["runs"]["dqn"]["config"]["learning_rate"] = 1.0
+    (other / "experiment.json").write_text(json.dumps(saved))
+    with pytest.raises(ValueError, match=r"arm dqn.s config differs .*fields learning_rate"):
+        rainbow_minatar.combine(tmp_path / "joined", game, other)
+    saved["scale"] = "quick"
+    (other / "experiment.json").write_text(json.dumps(saved))
+    with pytest.raises(ValueError, match="scale 'quick'"):
+        rainbow_minatar.combine(tmp_path / "joined", game, other)
+    (other / "summary.md").unlink()
+    with pytest.raises(ValueError, match=r"not a finished rainbow-minatar run .no summary.md"):
+        rainbow_minatar.combine(tmp_path / "joined", other)
+    assert not (tmp_path / "joined").exists()

@@ -179,15 +179,27 @@ def moving_average_curves(result, num_points: int = GRID_POINTS) -> tuple[np.nda
     """``(frames [P], curves [S, P])``: at each frame count, the mean return of each seed's
     last ``WINDOW`` training episodes finished by then (fewer at the start; nan before its
     first)."""
-    frames = np.linspace(0, result.config.total_timesteps, num_points + 1)[1:].astype(np.int64)
+    frames = curve_frames(result.config.total_timesteps, num_points)
     curves = np.full((result.num_seeds, num_points), np.nan)
     for s in range(result.num_seeds):
         count = int(result.episode_counts[s])
-        ends = np.asarray(result.episode_end_steps[s, :count])
-        smooth = plots.moving_average(np.asarray(result.episode_returns[s, :count]), WINDOW)
-        finished = np.searchsorted(ends, frames, side="right")  # episodes ended by each frame
-        curves[s] = np.where(finished > 0, smooth[np.maximum(finished - 1, 0)], np.nan)
+        curves[s] = moving_average_curve(
+            result.episode_end_steps[s, :count], result.episode_returns[s, :count], frames
+        )
     return frames, curves
+
+
+def curve_frames(total_timesteps: int, num_points: int = GRID_POINTS) -> np.ndarray:
+    """The frame counts a curve is read at: ``num_points`` evenly to ``total_timesteps``."""
+    return np.linspace(0, total_timesteps, num_points + 1)[1:].astype(np.int64)
+
+
+def moving_average_curve(ends, returns, frames: np.ndarray) -> np.ndarray:
+    """One seed's curve at ``frames``: the mean return of its last ``WINDOW`` episodes
+    finished by each (its episodes' end frames ``ends`` and ``returns``, in order)."""
+    smooth = plots.moving_average(np.asarray(returns), WINDOW)
+    finished = np.searchsorted(np.asarray(ends), frames, side="right")  # ended by each frame
+    return np.where(finished > 0, smooth[np.maximum(finished - 1, 0)], np.nan)
 
 
 def final_averages(result) -> np.ndarray:

@@ -28,6 +28,7 @@ else "no difference detected".
 from __future__ import annotations
 
 import gzip
+import io
 import json
 import math
 import warnings
@@ -42,7 +43,7 @@ from jaxdqn.config import DQNConfig
 from jaxdqn.experiments import minatar
 from jaxdqn.experiments.outputs import Outputs
 from jaxdqn.experiments.rollout import plot_seed_curves
-from jaxdqn.io.rundir import record
+from jaxdqn.io.rundir import atomic_write, record
 
 DEFAULT_SEEDS = 8
 #: jaxdqn's name of each game, and the Revisiting Rainbow gin file's suffix.
@@ -354,14 +355,22 @@ def curve_figure(game: str, frames: np.ndarray, curves: dict[str, np.ndarray]):
 
 
 def summary(
-    game: str, scale: str, configs: dict[str, DQNConfig], per_seed: pd.DataFrame, environment
+    game: str,
+    scale: str,
+    configs: dict[str, DQNConfig],
+    per_seed: pd.DataFrame,
+    environment,
+    parts: dict[str, dict] | None = None,
 ) -> str:
+    """The game's ``summary.md``: one run's (``parts`` None) or the parts' ``combine`` joined
+    (``parts``: ``combined.json``'s, each part's arms, seeds and versions)."""
     score = f"final_{WINDOW}_episodes_mean"
     frames = next(iter(configs.values())).total_timesteps
-    seeds = per_seed.groupby("arm").size().max()
+    counts = per_seed.groupby("arm").size()
     missing = [ARMS[arm] for arm in ARMS if arm not in set(per_seed["arm"])]
+    short = [f"{ARMS[a]} ({counts[a]})" for a in ARMS if a in counts and counts[a] < DEFAULT_SEEDS]
     arms = [
-        f"| {ARMS[arm]} | {minatar.spread(rows[score].to_numpy())} | "
+        f"| {ARMS[arm]} | {len(rows)} | {minatar.spread(rows[score].to_numpy())} | "
         f"{minatar.spread(rows['all_episodes_mean'].to_numpy())} | {int(rows['diverged'].sum())} |"
         for arm in ARMS
         if len(rows := per_seed[per_seed["arm"] == arm])
@@ -377,30 +386,45 @@ def summary(
         + f" | {row.seeds} | **{row.verdict}** | {findings.get(row.arm, 'not read')} |"
         for row in verdicts(per_seed).itertuples()
     ]
+    seeds = f"{counts.iloc[0]} seeds" if counts.nunique() == 1 else "the seeds in the table"
+    rest = (
+        "further parts (`--arms`, `--first-seed`) train the rest, and "
+        "`rainbow_minatar.combine` adds them"
+        if parts is not None
+        else "`--resume` trains the rest"
+    )
     lines = [
         f"# {minatar.GAMES[game]}: Revisiting Rainbow's ablation ({scale} scale)",
         "",
-        f"{seeds} seeds × {frames:,} frames per arm (the paper ran {PAPER_FRAMES:,}). "
+        f"{seeds} × {frames:,} frames per arm (the paper ran {PAPER_FRAMES:,}). "
         f"Environment: `{environment['env_id']}` (gymnax {environment['gymnax']}), sticky "
         f"actions {environment['sticky_action_prob']}, all six actions, "
         f"`max_steps_in_episode={environment['max_steps_in_episode']:,}` (no cap). Configs: "
         "`presets.REVISITING_RAINBOW` and `presets.REVISITING_DQN` at this budget, each "
-        "ablation one component off (`rainbow_minatar.arm_configs`; `experiment.json` holds "
-        "every arm's config).",
+        "ablation one component off (`rainbow_minatar.arm_configs`; "
+        f"`{'combined.json' if parts is not None else 'experiment.json'}` holds every arm's "
+        "config).",
         *(
             [
                 "",
                 f"**Not trained yet:** {', '.join(missing)}. This summary is of the arms "
-                "above (`rainbow_minatar.summarize` on the game's directory); `--resume` "
-                "trains the rest.",
+                f"above (`rainbow_minatar.summarize` on the game's directory); {rest}.",
             ]
             if missing
             else []
         ),
+        *(
+            [
+                "",
+                f"**Fewer than {DEFAULT_SEEDS} seeds yet:** {', '.join(short)}; {rest}.",
+            ]
+            if parts is not None and short
+            else []
+        ),
         "",
-        f"| arm | final {WINDOW} episodes, mean ± std [95% CI] | all episodes (Revisiting "
-        "Rainbow's iteration mean) | diverged seeds |",
-        "|---|---|---|---|",
+        f"| arm | seeds | final {WINDOW} episodes, mean ± std [95% CI] | all episodes "
+        "(Revisiting Rainbow's iteration mean) | diverged seeds |",
+        "|---|---|---|---|---|",
         *arms,
         "",
         "## Each component, removed from Rainbow",
@@ -426,10 +450,49 @@ def summary(
         "",
         _scale_note(scale),
         "",
-        "Files: `per_seed.csv` (every arm's seeds), `curve.csv` and `curve.png` (each arm's "
-        "mean curve with its 95% interval), `experiment.json`, `runs/<arm>/`.",
+        *(_parts_lines(parts) if parts is not None else []),
+        "Files: "
+        + (
+            "`per_seed.csv` (every arm's seeds), `curve.csv` and `curve.png` (each arm's "
+            "mean curve with its 95% interval), `combined.json` (each arm's config and "
+            "seeds, each part's versions), `parts/<part>/` (each part's `experiment.json`, "
+            "`per_seed.csv`, `episodes.csv.gz` and `summary.md`)."
+            if parts is not None
+            else "`per_seed.csv` (every arm's seeds), `episodes.csv.gz` (every training "
+            "episode), `curve.csv` and `curve.png` (each arm's mean curve with its 95% "
+            "interval), `experiment.json`, `runs/<arm>/`."
+        ),
     ]
     return "\n".join(lines) + "\n"
+
+
+def _parts_lines(parts: dict[str, dict]) -> list[str]:
+    """The parts a joined game was trained as, with the machine and source of each."""
+    rows = [
+        f"| `{name}` | {', '.join(part['arms'])} | {_seed_range(part['seeds'])} | "
+        f"{part['versions'].get('cpu', part['versions'].get('platform', '?'))} | "
+        f"{part['versions'].get('jaxdqn_commit', part['versions'].get('jaxdqn', '?'))} |"
+        for name, part in parts.items()
+    ]
+    return [
+        "## Parts",
+        "",
+        "Trained as separate runs (`--arms`, `--first-seed`) and joined by "
+        "`rainbow_minatar.combine`: a seed's bits do not depend on the seeds trained beside "
+        "it, so on one kind of CPU the parts equal one run over every seed; parts on other "
+        "CPUs may differ from it in the last bits.",
+        "",
+        "| part | arms | seeds | CPU (or platform) | jaxdqn commit |",
+        "|---|---|---|---|---|",
+        *rows,
+        "",
+    ]
+
+
+def _seed_range(seeds: list[int]) -> str:
+    if seeds == list(range(seeds[0], seeds[-1] + 1)):
+        return f"{seeds[0]}–{seeds[-1]}" if len(seeds) > 1 else str(seeds[0])
+    return ", ".join(map(str, seeds))
 
 
 def _scale_note(scale: str) -> str:
@@ -441,10 +504,190 @@ def _scale_note(scale: str) -> str:
     )
 
 
+# --------------------------------------------------------------------------------------------
+# Parts of a game, joined
+# --------------------------------------------------------------------------------------------
+
+#: What a part keeps of its run directory (not ``runs/``: the saved networks and buffers).
+PART_FILES = ("experiment.json", "per_seed.csv", "episodes.csv.gz", "summary.md")
+
+
+def part_name(record: dict) -> str:
+    """A part's folder under ``parts/``: its arms (``all`` for every arm) and seeds."""
+    arms = "all" if record["arms"] == list(ARMS) else "+".join(record["arms"])
+    first = record["first_seed"]
+    return f"{arms}-seeds{first}-{first + record['seeds'] - 1}"
+
+
+def combine(directory: str | Path, *runs: str | Path) -> str:
+    """Join the parts of one game in ``directory/parts/``, each a finished run of some arms
+    over some seeds (``--arms``, ``--first-seed``), and write the game's ``per_seed.csv``,
+    ``curve.csv``, ``curve.png``, ``combined.json`` and ``summary.md`` from all of them;
+    returns the summary's text.
+
+    Each finished run directory in ``runs`` is added first, as ``parts/<arms>-seeds<a>-<b>/``
+    holding its ``PART_FILES``. Refused, before anything is written: a run that is not a
+    finished rainbow-minatar run, parts of another game or scale or environment, an arm
+    whose config differs between parts, and an arm's seed in two parts. A seed's bits do
+    not depend on the seeds beside it, so the parts equal one run over all of them (on one
+    kind of CPU: another may differ in the last bits; ``combined.json`` records each part's
+    platform and versions)."""
+    directory = Path(directory)
+    parts = {p.name: _read_part(p) for p in sorted((directory / "parts").glob("*/"))}
+    new = {}
+    for run in runs:
+        part = _read_part(Path(run), finished_run=True)
+        name = part_name(part["record"])
+        held = parts.get(name) or new.get(name)
+        if held is not None and not _same_part(held, part):
+            raise ValueError(f"{run}: parts/{name} holds another run of the same arms and seeds")
+        new[name] = part
+    everything = parts | new
+    if not everything:
+        raise ValueError(f"{directory}: no parts (parts/ is empty and no run was given)")
+    joined = _join(everything)
+    for name, part in new.items():
+        for file in PART_FILES:
+            atomic_write_path(directory / "parts" / name / file, part["bytes"][file])
+    game, scale, configs, environment, per_seed, episodes = joined
+    frames = next(iter(configs.values())).total_timesteps
+    points = minatar.curve_frames(frames)
+    curves = {}
+    for arm in ARMS:
+        rows = episodes[episodes["arm"] == arm]
+        if arm in configs:
+            curves[arm] = np.stack(
+                [
+                    minatar.moving_average_curve(e["end_frame"], e["return"], points)
+                    for _, e in rows.groupby("seed", sort=True)
+                ]
+            )
+    _write(directory / "per_seed.csv", per_seed.to_csv(index=False))
+    _write(directory / "curve.csv", curve_table(points, curves).to_csv(index=False))
+    save_png(curve_figure(game, points, curves), directory / "curve.png")
+    combined = {
+        "experiment": "rainbow-minatar",
+        "game": game,
+        "scale": scale,
+        "environment": environment,
+        "arms": {arm: {"seeds": sorted(int(s) for s in per_seed.loc[per_seed["arm"] == arm,
+                                                                      "seed"]),
+                       "config": configs[arm].to_dict()} for arm in configs},
+        "parts": {name: {"arms": part["record"]["arms"],
+                         "seeds": part["seeds"],
+                         "versions": part["record"].get("versions", {})}
+                  for name, part in sorted(everything.items())},
+    }  # fmt: skip
+    _write(directory / "combined.json", json.dumps(combined, indent=2, sort_keys=True))
+    text = summary(game, scale, configs, per_seed, environment, parts=combined["parts"])
+    _write(directory / "summary.md", text)
+    return text
+
+
+def _read_part(path: Path, finished_run: bool = False) -> dict:
+    """A part's record, seeds, tables and file bytes; refused where it is not a finished
+    rainbow-minatar run (each of ``PART_FILES`` present)."""
+    missing = [f for f in PART_FILES if not (path / f).is_file()]
+    if missing:
+        kind = "a finished rainbow-minatar run" if finished_run else "a part"
+        raise ValueError(f"{path}: not {kind} (no {', '.join(missing)})")
+    data = {f: (path / f).read_bytes() for f in PART_FILES}
+    record = json.loads(data["experiment.json"])
+    if record.get("experiment") != "rainbow-minatar":
+        raise ValueError(f"{path}: experiment {record.get('experiment')!r}, not rainbow-minatar")
+    record.setdefault("arms", list(ARMS))  # a run from before parts: every arm, seeds 0 ..
+    record.setdefault("first_seed", 0)
+    per_seed = pd.read_csv(io.BytesIO(data["per_seed.csv"]))
+    episodes = pd.read_csv(io.BytesIO(gzip.decompress(data["episodes.csv.gz"])))
+    return {
+        "path": path,
+        "record": record,
+        "seeds": sorted(int(s) for s in per_seed["seed"].unique()),
+        "per_seed": per_seed,
+        "episodes": episodes,
+        "bytes": data,
+    }
+
+
+def _same_part(a: dict, b: dict) -> bool:
+    return a["per_seed"].equals(b["per_seed"]) and a["episodes"].equals(b["episodes"])
+
+
+def _join(parts: dict[str, dict]):
+    """``(game, scale, configs, environment, per_seed, episodes)`` of every part, checked."""
+    first_name, first = next(iter(parts.items()))
+    configs: dict[str, DQNConfig] = {}
+    seeds: dict[tuple[str, int], str] = {}
+    for name, part in parts.items():
+        record = part["record"]
+        for key in ("game", "scale", "environment"):
+            if record.get(key) != first["record"].get(key):
+                raise ValueError(
+                    f"parts/{name}: {key} {record.get(key)!r}, parts/{first_name}'s "
+                    f"{first['record'].get(key)!r}: parts of one game share it"
+                )
+        for arm, entry in record["runs"].items():
+            config = DQNConfig.from_dict(entry["config"])
+            if arm in configs and configs[arm].to_dict() != config.to_dict():
+                raise ValueError(
+                    f"parts/{name}: arm {arm}'s config differs from another part's "
+                    f"(fields {', '.join(_changed(configs[arm], config))})"
+                )
+            configs.setdefault(arm, config)
+        for row in part["per_seed"][["arm", "seed"]].itertuples():
+            if (row.arm, row.seed) in seeds:
+                raise ValueError(
+                    f"parts/{name}: {row.arm} seed {row.seed} is also in "
+                    f"parts/{seeds[row.arm, row.seed]}"
+                )
+            seeds[row.arm, row.seed] = name
+    order = {arm: i for i, arm in enumerate(ARMS)}
+
+    def by_arm_and_seed(frame: pd.DataFrame, *then: str) -> pd.DataFrame:
+        key = frame["arm"].map(order)
+        return (
+            frame.assign(_arm=key).sort_values(["_arm", "seed", *then], kind="stable")
+            .drop(columns="_arm").reset_index(drop=True)
+        )  # fmt: skip
+
+    per_seed = by_arm_and_seed(pd.concat([p["per_seed"] for p in parts.values()]))
+    episodes = by_arm_and_seed(pd.concat([p["episodes"] for p in parts.values()]), "episode")
+    configs = {arm: configs[arm] for arm in ARMS if arm in configs}
+    record = first["record"]
+    return record["game"], record["scale"], configs, record["environment"], per_seed, episodes
+
+
+def _changed(a: DQNConfig, b: DQNConfig) -> list[str]:
+    """The fields two configs differ in (the seed group among them: a seed's numbers depend
+    on it)."""
+    x, y = a.to_dict(), b.to_dict()
+    return [k for k in x if x[k] != y.get(k)]
+
+
+def _write(path: Path, text: str) -> None:
+    atomic_write_path(path, text.encode())
+
+
+def atomic_write_path(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    atomic_write(path, data)
+
+
+def save_png(figure, path: Path) -> None:
+    import matplotlib.pyplot as plt
+
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
+    plt.close(figure)
+    atomic_write_path(path, buffer.getvalue())
+
+
 def summarize(directory: str | Path) -> str:
     """``summary.md``'s text from a game's ``experiment.json`` and ``per_seed.csv`` (this
     version's rule), without training; of the arms finished so far where the game is not."""
     directory = Path(directory)
+    if not (directory / "experiment.json").exists() and (directory / "combined.json").exists():
+        return combine(directory)  # a game joined from parts
     saved = json.loads((directory / "experiment.json").read_text())
     configs = {arm: DQNConfig.from_dict(run["config"]) for arm, run in saved["runs"].items()}
     per_seed = pd.read_csv(directory / "per_seed.csv")

@@ -17,6 +17,7 @@ truncated or changed.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import io
 import json
@@ -508,11 +509,16 @@ def _parse_json(path: Path, data: bytes) -> Any:
 
 
 def library_versions() -> dict[str, str]:
-    """The versions a saved run records: Python, the platform, the libraries, and jaxdqn's
-    source itself (``jaxdqn_source``: the digest the program store keys on, which tells two
-    checkouts of one version apart; ``jaxdqn_commit``: the git commit where jaxdqn is
-    imported from a checkout, with ``+modified`` where its files differ from that commit)."""
-    versions = {"python": platform.python_version(), "platform": platform.platform()}
+    """The versions a saved run records: Python, the platform, the CPU, the libraries, and
+    jaxdqn's source itself (``jaxdqn_source``: the digest the program store keys on, which
+    tells two checkouts of one version apart; ``jaxdqn_commit``: the git commit where jaxdqn
+    is imported from a checkout, with ``+modified`` where its files differ from that
+    commit)."""
+    versions = {
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+        "cpu": cpu_name(),
+    }
     for package in ("jaxdqn", "jax", "jaxlib", "flax", "optax", "chex", "gymnasium", "numpy"):
         try:
             versions[package] = metadata.version(package)
@@ -523,6 +529,19 @@ def library_versions() -> dict[str, str]:
     if commit is not None:
         versions["jaxdqn_commit"] = commit
     return versions
+
+
+@functools.cache
+def cpu_name() -> str:
+    """The CPU's model name (``/proc/cpuinfo`` where there is one): results promised equal
+    bit for bit on one machine may differ in the last bits on another CPU."""
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
 
 
 def _setting(config: DQNConfig) -> dict[str, Any]:
