@@ -1,7 +1,9 @@
 """An experiment's writes keep what jaxdqn did not write: a note in its checkpoint, a
-user's ``summary.md`` beside an overview."""
+user's ``summary.md`` beside an overview; and a resumed one says which versions ran before."""
 
 from __future__ import annotations
+
+import json
 
 import pytest
 
@@ -59,3 +61,22 @@ def test_the_overview_rewrites_its_own_summary(tmp_path):
     (tmp_path / "summary.md").write_text(first + "an older table\n")
     assert minatar.overview(tmp_path) == first
     assert (tmp_path / "summary.md").read_text() == first
+
+
+def test_a_resumed_experiment_keeps_the_versions_of_earlier_processes(tmp_path):
+    from jaxdqn.io.results import library_versions
+
+    record = {"experiment": "tank", "seeds": 2, "scale": "tiny"}
+    Outputs(tmp_path).describe(record)
+    path = tmp_path / "experiment.json"
+    first = json.loads(path.read_text())
+    assert first["versions"] == library_versions() and "earlier_versions" not in first
+    older = {**first["versions"], "jaxdqn_source": "0" * 64}
+    path.write_text(json.dumps({**first, "versions": older}))
+    for _ in range(2):  # resumed twice: the earlier process is listed once
+        out = Outputs(tmp_path)
+        out.describe(record, resume=True)
+        out.write_json("experiment.json", out.record, with_versions=True)
+    saved = json.loads(path.read_text())
+    assert saved["versions"] == library_versions()
+    assert saved["earlier_versions"] == [older]

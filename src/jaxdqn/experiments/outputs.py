@@ -44,12 +44,22 @@ class Outputs:
         """Write ``experiment.json`` (``record`` and the library versions); every sub-run
         ``train_run`` then trains or loads adds its resolved settings under ``"runs"``. A
         resumed experiment keeps the file it has (``check_same_experiment`` compared it)
-        until a sub-run adds to it."""
+        until a sub-run adds to it; then ``versions`` is this process's, and the earlier
+        processes' that differ are listed in ``earlier_versions``."""
         saved = _saved_record(self.dir / "experiment.json") if resume else None
         runs = saved.get("runs") if isinstance(saved, dict) else None
         self.record = {**record, "runs": runs if isinstance(runs, dict) else {}}
         if isinstance(saved, dict) and isinstance(saved.get("reused"), dict):
             self.record["reused"] = saved["reused"]  # sub-runs' seeds from a replaced run
+        if isinstance(saved, dict):
+            # ``versions`` is the last process's; each earlier process whose versions (or
+            # source) differ is kept, so a run resumed across versions says so
+            earlier = [v for v in saved.get("earlier_versions", []) if isinstance(v, dict)]
+            last = saved.get("versions")
+            if isinstance(last, dict) and last != library_versions() and last not in earlier:
+                earlier.append(last)
+            if earlier:
+                self.record["earlier_versions"] = earlier
         if saved is None:
             self.write_json("experiment.json", self.record, with_versions=True)
 

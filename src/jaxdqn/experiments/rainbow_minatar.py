@@ -471,7 +471,13 @@ def _parts_lines(parts: dict[str, dict]) -> list[str]:
     rows = [
         f"| `{name}` | {', '.join(part['arms'])} | {_seed_range(part['seeds'])} | "
         f"{part['versions'].get('cpu', part['versions'].get('platform', '?'))} | "
-        f"{part['versions'].get('jaxdqn_commit', part['versions'].get('jaxdqn', '?'))} |"
+        f"{part['versions'].get('jaxdqn_commit', part['versions'].get('jaxdqn', '?'))}"
+        + (
+            " (resumed; earlier processes ran other versions: `combined.json`)"
+            if part.get("earlier_versions")
+            else ""
+        )
+        + " |"
         for name, part in parts.items()
     ]
     return [
@@ -575,7 +581,8 @@ def combine(directory: str | Path, *runs: str | Path) -> str:
                        "config": configs[arm].to_dict()} for arm in configs},
         "parts": {name: {"arms": part["record"]["arms"],
                          "seeds": part["seeds"],
-                         "versions": part["record"].get("versions", {})}
+                         "versions": part["record"].get("versions", {}),
+                         "earlier_versions": part["record"].get("earlier_versions", [])}
                   for name, part in sorted(everything.items())},
     }  # fmt: skip
     _write(directory / "combined.json", json.dumps(combined, indent=2, sort_keys=True))
