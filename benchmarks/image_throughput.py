@@ -53,7 +53,6 @@ import sys
 import time
 from collections.abc import Callable, Iterable, Sequence
 from dataclasses import asdict, dataclass, field
-from pathlib import Path
 from typing import Any
 
 import flax.linen as nn
@@ -68,6 +67,7 @@ from jaxdqn.dqn.buffer import Batch
 from jaxdqn.dqn.networks import ConvLayer, flax_conv, q_network
 from jaxdqn.dqn.update import dqn_loss, make_optimizer
 from jaxdqn.experiments.reach_er_tn import SCALES
+from jaxdqn.io.results import cpu_name
 
 CONFIG, IMAGE_SIZE = SCALES["full"]
 NUM_ACTIONS = 10
@@ -385,16 +385,6 @@ def run_training(env_id: str, seeds: int, steps: int) -> TrainRow:
 # -- printing -----------------------------------------------------------------------------------
 
 
-def cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return "unknown"
-
-
 def markdown_table(headers: Sequence[str], rows: Iterable[Sequence[str]]) -> None:
     """A markdown table: the first column left-aligned, the others right-aligned."""
     print("| " + " | ".join(headers) + " |")
@@ -487,7 +477,7 @@ def parse_args(argv: list[str] | None) -> argparse.Namespace:
 
 
 def print_setup(args: argparse.Namespace, device: jax.Device) -> None:
-    print(f"CPU model: {cpu_model()}")
+    print(f"CPU model: {cpu_name()}")
     print(
         f"network: {OBS_SHAPE} uint8 -> conv {CONFIG.cnn_channels} 3x3/2 SAME -> dense "
         f"{CONFIG.net_arch} -> {NUM_ACTIONS} actions (reach_er_tn full scale); batch "
@@ -589,7 +579,7 @@ def main(argv: list[str] | None = None) -> int:
         {
             "benchmark": "image_throughput",
             "command": _common.command_line(),
-            "machine": {**info, "cpu_model": cpu_model()},
+            "machine": {**info, "cpu_model": cpu_name()},
             "torso_check_max_abs_dq": delta,
             "torch_check_max_abs_dq": torch_delta,
             "updates": [asdict(r) for r in update_rows],

@@ -106,12 +106,7 @@ class Outputs:
 
     def save_figure(self, figure, name: str) -> Path:
         """A matplotlib figure as PNG (then closed)."""
-        import matplotlib.pyplot as plt
-
-        buffer = io.BytesIO()
-        figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
-        plt.close(figure)
-        return self.write_bytes(name, buffer.getvalue())
+        return self.write_bytes(name, png_bytes(figure))
 
     def save_gif(self, frames: Sequence[np.ndarray] | np.ndarray, name: str, fps: int = 10) -> Path:
         """uint8 RGB frames ``[T, H, W, 3]`` as an animated GIF, with a time bar.
@@ -174,6 +169,16 @@ class Outputs:
         from jaxdqn.io import checkpoint
 
         checkpoint.remove(self.dir / name)
+
+
+def png_bytes(figure) -> bytes:
+    """A matplotlib figure as PNG bytes, at the experiments' resolution; the figure is closed."""
+    import matplotlib.pyplot as plt
+
+    buffer = io.BytesIO()
+    figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
+    plt.close(figure)
+    return buffer.getvalue()
 
 
 def write_overview(directory: str | Path, text: str) -> Path:

@@ -41,7 +41,7 @@ import jaxdqn
 from jaxdqn import plots, presets, stats
 from jaxdqn.config import DQNConfig
 from jaxdqn.experiments import minatar
-from jaxdqn.experiments.outputs import Outputs
+from jaxdqn.experiments.outputs import Outputs, png_bytes
 from jaxdqn.experiments.rollout import plot_seed_curves
 from jaxdqn.io.rundir import atomic_write, record
 
@@ -554,7 +554,7 @@ def combine(directory: str | Path, *runs: str | Path) -> str:
     joined = _join(everything)
     for name, part in new.items():
         for file in PART_FILES:
-            atomic_write_path(directory / "parts" / name / file, part["bytes"][file])
+            _write(directory / "parts" / name / file, part["bytes"][file])
     game, scale, configs, environment, per_seed, episodes = joined
     frames = next(iter(configs.values())).total_timesteps
     points = minatar.curve_frames(frames)
@@ -570,7 +570,7 @@ def combine(directory: str | Path, *runs: str | Path) -> str:
             )
     _write(directory / "per_seed.csv", per_seed.to_csv(index=False))
     _write(directory / "curve.csv", curve_table(points, curves).to_csv(index=False))
-    save_png(curve_figure(game, points, curves), directory / "curve.png")
+    _write(directory / "curve.png", png_bytes(curve_figure(game, points, curves)))
     combined = {
         "experiment": "rainbow-minatar",
         "game": game,
@@ -671,22 +671,9 @@ def _changed(a: DQNConfig, b: DQNConfig) -> list[str]:
     return [k for k in x if x[k] != y.get(k)]
 
 
-def _write(path: Path, text: str) -> None:
-    atomic_write_path(path, text.encode())
-
-
-def atomic_write_path(path: Path, data: bytes) -> None:
+def _write(path: Path, data: str | bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
-    atomic_write(path, data)
-
-
-def save_png(figure, path: Path) -> None:
-    import matplotlib.pyplot as plt
-
-    buffer = io.BytesIO()
-    figure.savefig(buffer, format="png", dpi=110, bbox_inches="tight")
-    plt.close(figure)
-    atomic_write_path(path, buffer.getvalue())
+    atomic_write(path, data.encode() if isinstance(data, str) else data)
 
 
 def summarize(directory: str | Path) -> str:
