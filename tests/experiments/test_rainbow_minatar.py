@@ -210,6 +210,9 @@ def test_a_seed_trained_in_another_part_repeats_its_bits(parts):
     assert len(episodes[0]) > 0 and episodes[1].equals(episodes[0])
     saved = json.loads((again / "experiment.json").read_text())
     assert saved["arms"] == ["dqn"] and saved["first_seed"] == 1
+    text = (again / "summary.md").read_text()
+    assert "**A part of the game** (`--arms`): DQN." in text and "Not trained yet" not in text
+    assert text == rainbow_minatar.summarize(again)
     assert saved["runs"]["dqn"]["seeds"] == [1, 2] and set(saved["runs"]) == {"dqn"}
 
 

@@ -217,7 +217,8 @@ def run(
         out.write_csv("curve.csv", curve_table(frames, by_arm))
         out.save_figure(curve_figure(game, frames, by_arm), "curve.png")
     _remove_empty(out.dir / "checkpoints")
-    out.write_text("summary.md", summary(game, scale, configs, per_seed, environment))
+    text = summary(game, scale, configs, per_seed, environment, arms=options["arms"])
+    out.write_text("summary.md", text)
 
 
 def train_arm(
@@ -361,15 +362,18 @@ def summary(
     per_seed: pd.DataFrame,
     environment,
     parts: dict[str, dict] | None = None,
+    arms: list[str] | None = None,
 ) -> str:
-    """The game's ``summary.md``: one run's (``parts`` None) or the parts' ``combine`` joined
-    (``parts``: ``combined.json``'s, each part's arms, seeds and versions)."""
+    """The game's ``summary.md``: one run's of ``arms`` (default all; ``parts`` None) or the
+    parts' ``combine`` joined (``parts``: ``combined.json``'s, each part's arms, seeds and
+    versions)."""
     score = f"final_{WINDOW}_episodes_mean"
     frames = next(iter(configs.values())).total_timesteps
     counts = per_seed.groupby("arm").size()
-    missing = [ARMS[arm] for arm in ARMS if arm not in set(per_seed["arm"])]
+    arms = list(ARMS) if arms is None else arms
+    missing = [ARMS[arm] for arm in arms if arm not in set(per_seed["arm"])]
     short = [f"{ARMS[a]} ({counts[a]})" for a in ARMS if a in counts and counts[a] < DEFAULT_SEEDS]
-    arms = [
+    arm_rows = [
         f"| {ARMS[arm]} | {len(rows)} | {minatar.spread(rows[score].to_numpy())} | "
         f"{minatar.spread(rows['all_episodes_mean'].to_numpy())} | {int(rows['diverged'].sum())} |"
         for arm in ARMS
@@ -421,11 +425,20 @@ def summary(
             if parts is not None and short
             else []
         ),
+        *(
+            [
+                "",
+                f"**A part of the game** (`--arms`): {', '.join(ARMS[a] for a in arms)}. "
+                "`rainbow_minatar.combine` joins it to the game's other parts.",
+            ]
+            if parts is None and arms != list(ARMS)
+            else []
+        ),
         "",
         f"| arm | seeds | final {WINDOW} episodes, mean ± std [95% CI] | all episodes "
         "(Revisiting Rainbow's iteration mean) | diverged seeds |",
         "|---|---|---|---|---|",
-        *arms,
+        *arm_rows,
         "",
         "## Each component, removed from Rainbow",
         "",
@@ -685,4 +698,7 @@ def summarize(directory: str | Path) -> str:
     saved = json.loads((directory / "experiment.json").read_text())
     configs = {arm: DQNConfig.from_dict(run["config"]) for arm, run in saved["runs"].items()}
     per_seed = pd.read_csv(directory / "per_seed.csv")
-    return summary(saved["game"], saved["scale"], configs, per_seed, saved["environment"])
+    return summary(
+        saved["game"], saved["scale"], configs, per_seed, saved["environment"],
+        arms=saved.get("arms", list(ARMS)),
+    )  # fmt: skip
