@@ -221,6 +221,8 @@ def test_combine_joins_parts_and_refuses_a_seed_twice(parts, tmp_path):
     with pytest.raises(ValueError, match=r"dqn seed 1 is also in parts/"):
         rainbow_minatar.combine(tmp_path / "joined", game, again)
     assert not (tmp_path / "joined").exists()  # refused before anything is written
+    with pytest.raises(ValueError, match=r"holds one run .its experiment.json"):
+        rainbow_minatar.combine(more, game)
     text = rainbow_minatar.combine(tmp_path / "joined", game, more)
     joined = tmp_path / "joined"
     assert sorted(p.name for p in (joined / "parts").iterdir()) == [

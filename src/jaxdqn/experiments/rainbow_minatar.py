@@ -552,7 +552,13 @@ def combine(directory: str | Path, *runs: str | Path) -> str:
     kind of CPU: another may differ in the last bits; ``combined.json`` records each part's
     platform and versions)."""
     directory = Path(directory)
-    parts = {p.name: _read_part(p) for p in sorted((directory / "parts").glob("*/"))}
+    if (directory / "experiment.json").exists():
+        raise ValueError(
+            f"{directory}: holds one run (its experiment.json); combine writes a game's own "
+            "directory, with the runs as its parts"
+        )
+    held = sorted(p for p in (directory / "parts").glob("*") if p.is_dir())
+    parts = {p.name: _read_part(p) for p in held}
     new = {}
     for run in runs:
         part = _read_part(Path(run), finished_run=True)
