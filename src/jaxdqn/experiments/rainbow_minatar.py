@@ -545,7 +545,8 @@ def combine(directory: str | Path, *runs: str | Path) -> str:
     returns the summary's text.
 
     Each finished run directory in ``runs`` is added first, as ``parts/<arms>-seeds<a>-<b>/``
-    holding its ``PART_FILES``. Refused, before anything is written: a run that is not a
+    holding its ``PART_FILES``; ``combine(directory)`` alone writes the game's files again
+    from the parts it holds (after an interruption, or with this version's rule). Refused, before anything is written: a run that is not a
     finished rainbow-minatar run, parts of another game or scale or environment, an arm
     whose config differs between parts, and an arm's seed in two parts. A seed's bits do
     not depend on the seeds beside it, so the parts equal one run over all of them (on one
