@@ -1,0 +1,60 @@
+"""benchmarks/op_profile.py's reading of a trace and of the dumped HLO: each op's time and
+calls from ``jax.profiler``'s trace of a small program, and its source from ``op_name``."""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+
+import jax
+import jax.numpy as jnp
+import pytest
+
+# A benchmark's module (its `import _common` configures the process): in the slow part.
+pytestmark = pytest.mark.slow
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@pytest.fixture(scope="module")
+def op_profile():
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    try:
+        spec = importlib.util.spec_from_file_location(
+            "op_profile", ROOT / "benchmarks" / "op_profile.py"
+        )
+        module = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(module)
+    finally:
+        sys.path.remove(str(ROOT / "benchmarks"))
+    return module
+
+
+def test_a_traced_program_s_ops_are_counted_per_call(op_profile, tmp_path):
+    step = jax.jit(lambda x: jnp.tanh(x @ x) + 1.0)
+    x = jnp.ones((64, 64))
+    step(x).block_until_ready()
+    jax.profiler.start_trace(str(tmp_path))
+    for _ in range(3):
+        x = step(x).block_until_ready()
+    jax.profiler.stop_trace()
+    total, calls = op_profile.op_times(tmp_path)
+    assert total and sum(total.values()) > 0
+    assert all(calls[op] % 3 == 0 for op in calls)  # every op of the program ran 3 times
+    assert not any(op.startswith(op_profile.NOT_OPS) for op in total)
+
+
+def test_each_op_is_named_for_its_source(op_profile, tmp_path):
+    (tmp_path / "module_0001.jit_run.cpu_after_optimizations.txt").write_text(
+        "  %add_bitcast_fusion.9 = f32[1600,306]{1,0} fusion(%p), kind=kLoop, "
+        'metadata={op_name="jit(run_groups)/while/body/closed_call/vmap()/QNetwork._dense/'
+        'NoisyDense_1/add" stack_frame_id=1}\n'
+        "  ROOT %copy.3 = f32[4]{0} copy(%q)\n"
+    )
+    names = op_profile.source_names(tmp_path)
+    assert names == {
+        "add_bitcast_fusion.9": "jit(run_groups)/while/body/closed_call/vmap()/"
+        "QNetwork._dense/NoisyDense_1/add"
+    }
+    assert op_profile.short(names["add_bitcast_fusion.9"]) == "QNetwork._dense/NoisyDense_1/add"
