@@ -390,7 +390,11 @@ def summary(
         + f" | {row.seeds} | **{row.verdict}** | {findings.get(row.arm, 'not read')} |"
         for row in verdicts(per_seed).itertuples()
     ]
-    seeds = f"{counts.iloc[0]} seeds" if counts.nunique() == 1 else "the seeds in the table"
+    budget = (
+        f"{counts.iloc[0]} seeds × {frames:,} frames per arm"
+        if counts.nunique() == 1
+        else f"{frames:,} frames per arm, over the seeds the table gives"
+    )
     rest = (
         "further parts (`--arms`, `--first-seed`) train the rest, and "
         "`rainbow_minatar.combine` adds them"
@@ -400,7 +404,7 @@ def summary(
     lines = [
         f"# {minatar.GAMES[game]}: Revisiting Rainbow's ablation ({scale} scale)",
         "",
-        f"{seeds} × {frames:,} frames per arm (the paper ran {PAPER_FRAMES:,}). "
+        f"{budget} (the paper ran {PAPER_FRAMES:,} frames). "
         f"Environment: `{environment['env_id']}` (gymnax {environment['gymnax']}), sticky "
         f"actions {environment['sticky_action_prob']}, all six actions, "
         f"`max_steps_in_episode={environment['max_steps_in_episode']:,}` (no cap). Configs: "
