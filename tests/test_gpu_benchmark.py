@@ -3,31 +3,19 @@ time budget, and a size the memory check refuses recorded as skipped before comp
 
 from __future__ import annotations
 
-import importlib.util
 import json
-import sys
-from pathlib import Path
 
 import pytest
+
+import benchmark_module
 
 # An experiment (or benchmark) run end to end: in the slow part of the suite, which CI runs.
 pytestmark = pytest.mark.slow
 
-ROOT = Path(__file__).resolve().parents[1]
-
 
 @pytest.fixture(scope="module")
 def gpu():
-    sys.path.insert(0, str(ROOT / "benchmarks"))  # its `import _common`
-    try:
-        spec = importlib.util.spec_from_file_location(
-            "gpu_benchmark", ROOT / "benchmarks" / "gpu.py"
-        )
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
-    return module
+    return benchmark_module.load("gpu")
 
 
 def test_the_json_has_a_row_per_size_with_rates_and_wall_times(gpu, tmp_path, monkeypatch):

@@ -3,32 +3,19 @@ calls from ``jax.profiler``'s trace of a small program, and its source from ``op
 
 from __future__ import annotations
 
-import importlib.util
-import sys
-from pathlib import Path
-
 import jax
 import jax.numpy as jnp
 import pytest
 
+import benchmark_module
+
 # A benchmark's module (its `import _common` configures the process): in the slow part.
 pytestmark = pytest.mark.slow
-
-ROOT = Path(__file__).resolve().parents[1]
 
 
 @pytest.fixture(scope="module")
 def op_profile():
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    try:
-        spec = importlib.util.spec_from_file_location(
-            "op_profile", ROOT / "benchmarks" / "op_profile.py"
-        )
-        module = importlib.util.module_from_spec(spec)
-        spec.loader.exec_module(module)
-    finally:
-        sys.path.remove(str(ROOT / "benchmarks"))
-    return module
+    return benchmark_module.load("op_profile")
 
 
 def test_a_traced_program_s_ops_are_counted_per_call(op_profile, tmp_path):
