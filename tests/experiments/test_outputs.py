@@ -80,3 +80,18 @@ def test_a_resumed_experiment_keeps_the_versions_of_earlier_processes(tmp_path):
     saved = json.loads(path.read_text())
     assert saved["versions"] == library_versions()
     assert saved["earlier_versions"] == [older]
+
+
+def test_a_gzip_csv_is_the_same_bytes_for_the_same_table(tmp_path):
+    """Committed ``episodes.csv.gz`` files change in git only when their table does: no time
+    stamp in the gzip header, and the table reads back as written."""
+    import time
+
+    import pandas as pd
+
+    frame = pd.DataFrame({"seed": [0, 0, 1], "return": [1.5, 2.0, -0.25]})
+    first = Outputs(tmp_path / "a").write_csv_gz("episodes.csv.gz", frame).read_bytes()
+    time.sleep(1.1)  # gzip's header stamps whole seconds
+    second = Outputs(tmp_path / "b").write_csv_gz("episodes.csv.gz", frame).read_bytes()
+    assert first == second
+    assert pd.read_csv(tmp_path / "a" / "episodes.csv.gz").equals(frame)

@@ -14,7 +14,6 @@ is the one rule that compares the two, fixed before any run it judges.
 
 from __future__ import annotations
 
-import gzip
 import io
 import json
 import math
@@ -150,9 +149,7 @@ def run(out: Outputs, seeds: int, scale: str, progress: bool, game: str = DEFAUL
     frames, curves = moving_average_curves(result)
     per_seed = _per_seed(result, environment["max_steps_in_episode"])
     out.write_csv("per_seed.csv", per_seed)
-    out.write_bytes(
-        "episodes.csv.gz", gzip.compress(_episodes(result).to_csv(index=False).encode(), mtime=0)
-    )
+    out.write_csv_gz("episodes.csv.gz", _episodes(result))
     reference = load_reference()
     out.write_csv("curve.csv", _curve_table(game, frames, curves, reference))
     out.save_figure(_curve_figure(game, frames, curves, reference), "curve.png")

@@ -12,7 +12,6 @@ sensitivity figure, and the 2⁻¹² arm (the preset's step size) beside the com
 
 from __future__ import annotations
 
-import gzip
 import itertools
 import json
 import math
@@ -114,9 +113,7 @@ def run(
         [minatar._episodes(results[k]).assign(log2_alpha=k) for k in LOG2_ALPHAS],
         ignore_index=True,
     )
-    out.write_bytes(
-        "episodes.csv.gz", gzip.compress(episodes.to_csv(index=False).encode(), mtime=0)
-    )
+    out.write_csv_gz("episodes.csv.gz", episodes)
     curves = {}
     for k in LOG2_ALPHAS:
         frames, curves[k] = minatar.moving_average_curves(results[k])

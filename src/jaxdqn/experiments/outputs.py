@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import gzip
 import io
 import json
 from collections.abc import Callable, Sequence
@@ -98,6 +99,11 @@ class Outputs:
     def write_csv(self, name: str, frame) -> Path:
         """A pandas DataFrame as CSV."""
         return self.write_text(name, frame.to_csv(index=False))
+
+    def write_csv_gz(self, name: str, frame) -> Path:
+        """A pandas DataFrame as gzip-compressed CSV, the same bytes for the same table (no
+        time stamp in the gzip header)."""
+        return self.write_bytes(name, gzip.compress(frame.to_csv(index=False).encode(), mtime=0))
 
     def write_npz(self, name: str, **arrays: np.ndarray) -> Path:
         buffer = io.BytesIO()

@@ -211,7 +211,7 @@ def run(
         curves[arm] = minatar.moving_average_curves(results[arm])
         per_seed = per_seed_table(results)
         out.write_csv("per_seed.csv", per_seed)
-        out.write_bytes("episodes.csv.gz", _gzip_csv(episode_table(results)))
+        out.write_csv_gz("episodes.csv.gz", episode_table(results))
         frames = next(iter(curves.values()))[0]
         by_arm = {a: c for a, (_, c) in curves.items()}
         out.write_csv("curve.csv", curve_table(frames, by_arm))
@@ -244,10 +244,6 @@ def episode_table(results: dict) -> pd.DataFrame:
         [minatar._episodes(result).assign(arm=arm) for arm, result in results.items()],
         ignore_index=True,
     )[["arm", "seed", "episode", "end_frame", "length", "return"]]
-
-
-def _gzip_csv(frame: pd.DataFrame) -> bytes:
-    return gzip.compress(frame.to_csv(index=False).encode(), mtime=0)
 
 
 def _remove_empty(directory: Path) -> None:
