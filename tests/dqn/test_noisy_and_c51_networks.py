@@ -71,3 +71,20 @@ def test_the_noisy_layer_is_the_papers_kernel_formed_or_not():
         expected = x @ kernel + params["bias_mu"] + params["bias_sigma"] * q
         np.testing.assert_allclose(got, expected, rtol=2e-5, atol=2e-6, err_msg=f"{rows} rows")
         assert not np.allclose(got, x @ params["kernel_mu"] + params["bias_mu"], atol=1e-3)
+
+
+def test_noise_drawn_ahead_and_given_back_is_the_layers_own():
+    """``draw_noise`` returns what each noisy layer draws from the rng (every layer's, the
+    dueling heads' included); given back as the ``"noise"`` collection, the call is the
+    call that drew it, bit for bit, on any batch of the same network."""
+    from jaxdqn.dqn.networks import draw_noise
+
+    key = jax.random.key(7)
+    drawn = draw_noise(NOISY, PARAMS, OBS[:1], {"noise": key})
+    assert set(drawn) == {n for n in PARAMS["params"] if n.startswith("NoisyDense")}
+    assert drawn["NoisyDense_0"]["noise_in"].shape == (4,)
+    given = {**PARAMS, "noise": drawn}
+    for kwargs in ({}, {"return_logits": True}):
+        np.testing.assert_array_equal(NOISY.apply(given, OBS, **kwargs), apply(OBS, key, **kwargs))
+    other = draw_noise(NOISY, PARAMS, OBS[:1], {"noise": jax.random.key(8)})
+    assert not np.allclose(NOISY.apply({**PARAMS, "noise": other}, OBS), apply(OBS, key))

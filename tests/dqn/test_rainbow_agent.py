@@ -91,3 +91,36 @@ def test_interrupt_then_resume_equals_uninterrupted_with_the_sum_trees(rainbow16
     resumed = jaxdqn.train(RAINBOW, Chain(), seeds=16, resume=True, **options)
     for i in (0, 3, 15):
         assert_same_run(rainbow16, i, resumed, i)
+
+
+def test_the_update_noise_drawn_ahead_is_the_updates_own():
+    """``train_step`` draws a noisy network's update noise ahead, in a loop of its own (drawn
+    inside the update, XLA computes it again for each element of every noisy kernel):
+    ``learn`` given those draws is ``learn`` drawing its own, over two gradient steps (each
+    its own key), to float32 rounding (XLA compiles the draw into other loops, and a last
+    bit can differ); each stream in its place."""
+    import dataclasses
+
+    import jax.numpy as jnp
+
+    from jaxdqn.dqn import agent as learner
+    from jaxdqn.dqn.update import Hyper
+
+    config = dataclasses.replace(RAINBOW, gradient_steps=2)
+    env, env_params = Chain(), Chain().default_params
+    plan = learner.make_plan(config, env, env_params)
+    state = learner.init_seed(plan, jnp.int32(3), Hyper.from_config(config), env_params)
+    state = jax.jit(
+        lambda s: jax.lax.fori_loop(0, 120, lambda t, s: learner.iteration(plan, s, t)[0], s)
+    )(state)
+    key, t = jax.random.key(9), jnp.int32(120)
+    own = jax.jit(lambda s: learner.learn(plan, s, key, t))(state)
+    drawn = jax.jit(lambda s: learner.draw_update_noise(plan, s, key))(state)
+    assert jax.tree.leaves(drawn)[0].shape[0] == 2  # one draw per gradient step
+    ahead = jax.jit(lambda s, d: learner.learn(plan, s, key, t, d))(state, drawn)
+    jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-8), own, ahead)
+    swapped = jax.jit(lambda s, d: learner.learn(plan, s, key, t, d[::-1]))(state, drawn)
+    assert not np.array_equal(
+        own[0].params["params"]["NoisyDense_0"]["kernel_mu"],
+        swapped[0].params["params"]["NoisyDense_0"]["kernel_mu"],
+    )

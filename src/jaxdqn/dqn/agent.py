@@ -22,9 +22,10 @@ from flax import struct
 from jaxdqn.config import DQNConfig
 from jaxdqn.dqn import buffer as replay
 from jaxdqn.dqn.evaluate import greedy_returns
-from jaxdqn.dqn.networks import QNetwork, q_network
+from jaxdqn.dqn.networks import QNetwork, draw_noise, q_network
 from jaxdqn.dqn.update import (
     Hyper,
+    Noise,
     epsilon,
     importance_exponent,
     loss_and_errors,
@@ -297,7 +298,7 @@ def guarded_update(
     opt_state: Any,
     batch: replay.Batch,
     frozen: jax.Array | None,
-    key: jax.Array | None = None,
+    noise: Noise = None,
     with_errors: bool = False,
 ) -> tuple[Any, ...]:
     """:func:`gradient_update`, applied only where its loss and gradient norm are finite and
@@ -312,11 +313,11 @@ def guarded_update(
     overflows to ±inf from finite gradients (|θ| near 3.4e38) makes the next update's loss
     non-finite, so that seed stops there, holding the overflowed value.
 
-    ``key``: the update's noise (noisy networks); ``with_errors``: also return the per-
-    transition errors priorities are made from (prioritized replay)."""
+    ``noise``: the update's noise (noisy networks: its key, or its draws); ``with_errors``:
+    also return the per-transition errors priorities are made from (prioritized replay)."""
     c = plan.config
     (loss, (q_mean, errors)), grads = jax.value_and_grad(loss_and_errors, has_aux=True)(
-        params, target_params, batch, plan.network.apply, c, key
+        params, target_params, batch, plan.network.apply, c, noise
     )
     extra = (errors,) if with_errors else ()
     # The squared norm clip_by_global_norm computes too: XLA computes it once.
@@ -340,17 +341,38 @@ def guarded_update(
     )
 
 
+def draw_update_noise(plan: Plan, state: SeedState, key: jax.Array) -> tuple[Any, Any]:
+    """The noise ``learn(plan, state, key, t)`` draws, drawn ahead: both streams of each
+    gradient step (leading axis ``gradient_steps``), as each noisy layer's ``f(p)``,
+    ``f(q)``."""
+    c = plan.config
+
+    def draw(step_key: jax.Array) -> tuple[Any, Any]:
+        return tuple(
+            draw_noise(plan.network, state.params, state.obs[:1], **noise_rngs(c, step_key, s))
+            for s in (1, 2)
+        )
+
+    return jax.vmap(draw)(jax.random.split(key, c.gradient_steps))
+
+
 def learn(
-    plan: Plan, state: SeedState, key: jax.Array, t: jax.Array
+    plan: Plan,
+    state: SeedState,
+    key: jax.Array,
+    t: jax.Array,
+    noise: tuple[Any, Any] | None = None,
 ) -> tuple[SeedState, jax.Array, jax.Array]:
     """``gradient_steps`` updates; an update whose loss or gradient norm is not finite is not
     applied, and freezes the seed and marks it diverged (:func:`guarded_update`).
-    Returns the state, the mean loss and the mean Q."""
+    ``noise``: :func:`draw_update_noise`'s, else each update draws its own from ``key`` (the
+    same numbers). Returns the state, the mean loss and the mean Q."""
     c = plan.config
 
-    def gradient_step(carry, step_key):
+    def gradient_step(carry, xs):
         params, opt_state, diverged, diverged_step, *tree = carry
-        noise_key = step_key if c.noisy else None
+        step_key, drawn = xs
+        noise_key = (step_key if drawn is None else drawn) if c.noisy else None
         target_params = state.target_params if c.target_network else params
         if c.prioritized_replay:
             buffer = state.buffer.replace(priorities=tree[0])
@@ -385,7 +407,7 @@ def learn(
     if c.prioritized_replay:  # the tree is written by every gradient step
         carry = (*carry, state.buffer.priorities)
     (params, opt_state, diverged, diverged_step, *tree), (loss, q_mean) = jax.lax.scan(
-        gradient_step, carry, keys
+        gradient_step, carry, (keys, noise)
     )
     if tree:
         state = state.replace(buffer=state.buffer.replace(priorities=tree[0]))
@@ -419,9 +441,20 @@ def train_step(
     target. Returns the state, the loss and the mean Q (``nan`` where no update ran)."""
     state = store(plan, state, t, action, step)
     # Schedule decisions depend on t alone: real branches under vmap.
+    learning, key = should_learn(plan, t), step_keys(plan, state.seed, t).learn
+    noise = None
+    if plan.config.noisy:
+        # Drawn in a loop of its own, the same numbers: drawn inside learn's, XLA fuses the
+        # draw into the loops that form each noisy kernel and computes it again for every
+        # element of the kernel (docs/benchmarks.md#op-by-op).
+        def draw(_):
+            return draw_update_noise(plan, state, key)
+
+        none = jax.tree.map(lambda a: jnp.zeros(a.shape, a.dtype), jax.eval_shape(draw, None))
+        noise = _when(learning, draw, none)
     state, loss, q_mean = _when(
-        should_learn(plan, t),
-        lambda carry: learn(plan, carry[0], step_keys(plan, carry[0].seed, t).learn, t),
+        learning,
+        lambda carry: learn(plan, carry[0], key, t, noise),
         (state, jnp.float32(jnp.nan), jnp.float32(jnp.nan)),
     )
     if plan.config.target_network:

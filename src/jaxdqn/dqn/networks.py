@@ -125,12 +125,19 @@ def conv_specs(
 FACTORISED_ROWS = 4
 
 
+def _scaled(u: jax.Array) -> jax.Array:
+    return jnp.sign(u) * jnp.sqrt(jnp.abs(u))
+
+
 class NoisyDense(nn.Module):
     """A factorised-Gaussian noisy layer (Fortunato et al., 2018): ``y = x(μ_W + σ_W ⊙ f(p)
     f(q)ᵀ) + μ_b + σ_b ⊙ f(q)``, ``f(u) = sgn(u)√|u|``, ``p [in]`` and ``q [out]`` standard
     normal, drawn once per call from the ``"noise"`` rng (one draw for the whole batch); without
     that rng the layer is its mean (evaluation, as Dopamine's ``eval_mode``). ``μ`` starts
-    uniform in ``±1/√in``, ``σ`` at ``sigma0/√in`` (the paper's §3.2)."""
+    uniform in ``±1/√in``, ``σ`` at ``sigma0/√in`` (the paper's §3.2).
+
+    ``f(p)`` and ``f(q)`` drawn ahead can be given back as the ``"noise"`` collection
+    (``noise_in``, ``noise_out``; :func:`draw_noise`), in place of the rng."""
 
     features: int
     sigma0: float = 0.5
@@ -144,15 +151,18 @@ class NoisyDense(nn.Module):
         kernel_sigma = self.param("kernel_sigma", sigma_init, (fan_in, self.features))
         bias_mu = self.param("bias_mu", mean_init, (self.features,))
         bias_sigma = self.param("bias_sigma", sigma_init, (self.features,))
-        if not self.has_rng("noise"):
+        if self.has_variable("noise", "noise_in"):
+            noise_in = self.get_variable("noise", "noise_in")
+            noise_out = self.get_variable("noise", "noise_out")
+        elif not self.has_rng("noise"):
             return x @ kernel_mu + bias_mu
-        key_in, key_out = jax.random.split(self.make_rng("noise"))
-
-        def scaled(u: jax.Array) -> jax.Array:
-            return jnp.sign(u) * jnp.sqrt(jnp.abs(u))
-
-        noise_in = scaled(jax.random.normal(key_in, (fan_in,)))
-        noise_out = scaled(jax.random.normal(key_out, (self.features,)))
+        else:
+            key_in, key_out = jax.random.split(self.make_rng("noise"))
+            noise_in = _scaled(jax.random.normal(key_in, (fan_in,)))
+            noise_out = _scaled(jax.random.normal(key_out, (self.features,)))
+            if self.is_mutable_collection("noise"):
+                self.put_variable("noise", "noise_in", noise_in)
+                self.put_variable("noise", "noise_out", noise_out)
         if math.prod(x.shape[:-1]) <= FACTORISED_ROWS:
             # x (μ + σ ⊙ p qᵀ) = x μ + ((x ⊙ p) σ) ⊙ q, the kernel never formed: on a few
             # rows (acting) forming it costs more than the product.
@@ -243,6 +253,15 @@ class QNetwork(nn.Module):
             return logits
         z = jnp.linspace(self.v_min, self.v_max, self.num_atoms, dtype=jnp.float32)
         return jnp.sum(jax.nn.softmax(logits, axis=-1) * z, axis=-1)
+
+
+def draw_noise(network: nn.Module, variables: Any, obs: jax.Array, rngs: dict) -> Any:
+    """The ``"noise"`` collection ``network.apply(variables, obs, rngs=rngs)`` draws: each
+    noisy layer's ``f(p)``, ``f(q)``, to give back as ``{**variables, "noise": drawn}`` for
+    the same numbers. ``obs`` gives only shapes: one row is enough (the forward itself is not
+    used, and XLA drops it)."""
+    _, drawn = network.apply(variables, obs, rngs=rngs, mutable=["noise"])
+    return drawn["noise"]
 
 
 def q_network(config: DQNConfig, num_actions: int, image: bool) -> QNetwork:

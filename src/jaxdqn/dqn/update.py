@@ -93,11 +93,11 @@ def dqn_loss(
     batch: Batch,
     apply_fn: Callable[..., jax.Array],
     config: DQNConfig,
-    key: jax.Array | None = None,
+    noise: Noise = None,
 ) -> tuple[jax.Array, jax.Array]:
-    """Loss of one batch and the mean Q of the taken actions (for logging); ``key``: the
-    noise of a noisy network's update (:func:`noise_rngs`)."""
-    loss, (q_mean, _) = loss_and_errors(params, target_params, batch, apply_fn, config, key)
+    """Loss of one batch and the mean Q of the taken actions (for logging); ``noise``: a
+    noisy network's (:func:`noisy_apply`)."""
+    loss, (q_mean, _) = loss_and_errors(params, target_params, batch, apply_fn, config, noise)
     return loss, q_mean
 
 
@@ -110,29 +110,49 @@ def noise_rngs(config: DQNConfig, key: jax.Array | None, stream: int) -> dict[st
     return {"rngs": {"noise": jax.random.fold_in(key, stream)}}
 
 
+#: An update's noise: ``None`` (no noisy layers), its key (each network call draws from it),
+#: or both streams' draws made ahead (``agent.draw_update_noise``: each noisy layer's ``p``
+#: and ``q``, the ``"noise"`` collection ``NoisyDense`` reads). The same numbers either way.
+Noise = jax.Array | tuple[Any, Any] | None
+
+
+def noisy_apply(
+    apply_fn: Callable[..., jax.Array], config: DQNConfig, noise: Noise, stream: int
+) -> Callable[..., jax.Array]:
+    """``apply_fn`` with stream ``stream`` of the update's ``noise`` (:func:`noise_rngs`)."""
+    if not config.noisy or noise is None:
+        return apply_fn
+    if isinstance(noise, tuple):
+        drawn = noise[stream - 1]
+        return lambda params, obs, **kw: apply_fn({**params, "noise": drawn}, obs, **kw)
+    rngs = noise_rngs(config, noise, stream)
+    return lambda params, obs, **kw: apply_fn(params, obs, **rngs, **kw)
+
+
 def loss_and_errors(
     params: Any,
     target_params: Any,
     batch: Batch,
     apply_fn: Callable[..., jax.Array],
     config: DQNConfig,
-    key: jax.Array | None = None,
+    noise: Noise = None,
 ) -> tuple[jax.Array, tuple[jax.Array, jax.Array | None]]:
     """``(loss, (mean Q, errors [B]))``: the mean over the batch (weighted by
     ``batch.weight`` under prioritized replay) of the TD loss, or C51's cross-entropy; the
     errors a priority is made from (``|δ|``, or C51's cross-entropy as Dopamine's) under
     prioritized replay, else ``None``."""
-    online, following = noise_rngs(config, key, 1), noise_rngs(config, key, 2)
+    online = noisy_apply(apply_fn, config, noise, 1)
+    following = noisy_apply(apply_fn, config, noise, 2)
     if config.num_atoms > 1:
         losses, q_taken = categorical_losses(
-            params, target_params, batch, apply_fn, config, online, following
+            params, target_params, batch, config, online, following
         )
         errors = losses
     else:
-        q = apply_fn(params, batch.obs, **online)
+        q = online(params, batch.obs)
         q_taken = jnp.take_along_axis(q, batch.action[:, None], axis=-1)[:, 0]
-        next_q_target = apply_fn(target_params, batch.next_obs, **following)
-        next_q_online = apply_fn(params, batch.next_obs, **following) if config.double_dqn else None
+        next_q_target = following(target_params, batch.next_obs)
+        next_q_online = following(params, batch.next_obs) if config.double_dqn else None
         target = jax.lax.stop_gradient(td_target(batch, next_q_target, next_q_online))
         if config.loss == "huber":
             losses = optax.huber_loss(q_taken, target, delta=1.0)
@@ -147,23 +167,23 @@ def categorical_losses(
     params: Any,
     target_params: Any,
     batch: Batch,
-    apply_fn: Callable[..., jax.Array],
     config: DQNConfig,
-    online: dict[str, Any],
-    following: dict[str, Any],
+    online: Callable[..., jax.Array],
+    following: Callable[..., jax.Array],
 ) -> tuple[jax.Array, jax.Array]:
     """C51's per-transition cross-entropy ``[B]`` against the projected target
     ``R + γ^k z`` (``γ^k`` = ``batch.discount``: 0 on termination), under the target's
     distribution of the action its Q (double DQN: the online Q) ranks best; and the taken
-    actions' Q ``[B]``."""
+    actions' Q ``[B]``. ``online``, ``following``: the network's apply at ``s`` and at
+    ``s'``, each with its noise (:func:`noisy_apply`)."""
     z = distributional.support(config.num_atoms, config.v_min, config.v_max)
-    logits = apply_fn(params, batch.obs, return_logits=True, **online)  # [B, A, N]
+    logits = online(params, batch.obs, return_logits=True)  # [B, A, N]
     taken = jnp.take_along_axis(logits, batch.action[:, None, None], axis=1)[:, 0]  # [B, N]
     next_probs = jax.nn.softmax(
-        apply_fn(target_params, batch.next_obs, return_logits=True, **following), axis=-1
+        following(target_params, batch.next_obs, return_logits=True), axis=-1
     )
     if config.double_dqn:
-        next_q = apply_fn(params, batch.next_obs, **following)
+        next_q = following(params, batch.next_obs)
     else:
         next_q = jnp.sum(next_probs * z, axis=-1)
     best = next_q.argmax(axis=-1)
