@@ -498,8 +498,10 @@ def _parts_lines(parts: dict[str, dict]) -> list[str]:
         "",
         "Trained as separate runs (`--arms`, `--first-seed`) and joined by "
         "`rainbow_minatar.combine`: a seed's bits do not depend on the seeds trained beside "
-        "it, so on one kind of CPU the parts equal one run over every seed; parts on other "
-        "CPUs may differ from it in the last bits.",
+        "it, so parts of one commit on one kind of CPU equal one run over every seed; parts "
+        "on other CPUs, or of a commit that changed how XLA compiles the arm "
+        "(docs/algorithms/rainbow.md names them), may differ from it in the last bits, from "
+        "which a seed's run drifts apart after its first updates.",
         "",
         "| part | arms | seeds | CPU (or platform) | jaxdqn commit |",
         "|---|---|---|---|---|",
