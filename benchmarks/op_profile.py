@@ -6,7 +6,8 @@ optimized HLO says (``op_name`` metadata, from a dump of the compiled programs).
 The call is run twice in the process: the first compiles (and warms the buffer), the second
 is traced. Ops are summed over every device thread; ``per call`` is the mean duration, and
 ``calls`` tells per-step ops (one per environment step) from per-update ops (one per
-``train_freq`` steps after ``learning_starts``).
+``train_freq`` steps after ``learning_starts``); ``fused ops``, a fusion's instructions, the
+work of each element it writes.
 
     python benchmarks/op_profile.py --case rainbow --frames 6000
     python benchmarks/op_profile.py --case minatar --seeds 4 --top 30 --json ops.json
@@ -78,6 +79,39 @@ def source_names(dump: Path) -> dict[str, str]:
     return names
 
 
+def fused_sizes(dump: Path) -> dict[str, int]:
+    """Each fusion's count of instructions in its fused computation (parameters and
+    constants left out), from the dumped HLO: the work per output element of a loop fusion,
+    which shows an input computed again for every element it is broadcast to."""
+    computations: dict[str, int] = {}
+    calls: dict[str, str] = {}
+    header = re.compile(r"^%?([\w.\-]+) .*\{$")
+    instruction = re.compile(r"^\s*(?:ROOT )?%?([\w.\-]+) = (?:\([^)]*\)|\S+) ([\w\-]+)\(")
+    called = re.compile(r"calls=%?([\w.\-]+)")
+    for path in dump.glob("*after_optimizations.txt"):
+        current = None
+        for line in path.read_text().splitlines():
+            if current is None:
+                match = header.match(line)
+                if match:
+                    current = match.group(1)
+                    computations.setdefault(current, 0)
+                continue
+            if line.startswith("}"):
+                current = None
+                continue
+            match = instruction.match(line)
+            if not match:
+                continue
+            if match.group(2) not in ("parameter", "constant"):
+                computations[current] += 1
+            if match.group(2) == "fusion":
+                target = called.search(line)
+                if target:
+                    calls.setdefault(match.group(1), target.group(1))
+    return {op: computations[c] for op, c in calls.items() if c in computations}
+
+
 def short(op_name: str) -> str:
     """The jax source path without the layers every op shares (jit, the chunk's loops)."""
     parts = [p for p in op_name.split("/") if not re.fullmatch(r"jit\(.*\)|while|body|"
@@ -123,15 +157,18 @@ def main() -> int:
     updates = max(0, (args.frames - config.learning_starts) // config.train_freq)
     print(f"\ntraced call: {result.wall_time:.2f} s; ops {all_ns / 1e9:.2f} s summed over "
           f"threads; {args.frames:,} steps, {updates:,} updates per seed\n")  # fmt: skip
-    print("| op | share | total ms | calls | per call, us | source |")
-    print("|---|---:|---:|---:|---:|---|")
+    sizes = fused_sizes(dump)
+    print("| op | share | total ms | calls | per call, us | fused ops | source |")
+    print("|---|---:|---:|---:|---:|---:|---|")
     rows = []
     for op, ns in total.most_common(args.top):
         row = {"op": op, "share": ns / all_ns, "total_ms": ns / 1e6, "calls": calls[op],
-               "per_call_us": ns / calls[op] / 1e3, "source": short(names.get(op, ""))}  # fmt: skip
+               "per_call_us": ns / calls[op] / 1e3, "fused_ops": sizes.get(op),
+               "source": short(names.get(op, ""))}  # fmt: skip
         rows.append(row)
+        fused = "" if row["fused_ops"] is None else f"{row['fused_ops']:,}"
         print(f"| {op} | {row['share']:.1%} | {row['total_ms']:.1f} | {row['calls']:,} | "
-              f"{row['per_call_us']:.1f} | {row['source']} |")  # fmt: skip
+              f"{row['per_call_us']:.1f} | {fused} | {row['source']} |")  # fmt: skip
     write_json(args.json, {"case": args.case, "frames": args.frames, "seeds": args.seeds,
                            "wall_s": result.wall_time, "ops_s": all_ns / 1e9, "top": rows,
                            "machine": machine_info(("gymnax",))})  # fmt: skip

@@ -45,3 +45,23 @@ def test_each_op_is_named_for_its_source(op_profile, tmp_path):
         "QNetwork._dense/NoisyDense_1/add"
     }
     assert op_profile.short(names["add_bitcast_fusion.9"]) == "QNetwork._dense/NoisyDense_1/add"
+
+
+def test_a_fusions_size_is_the_instructions_it_computes_per_element(op_profile, tmp_path):
+    (tmp_path / "module_0002.jit_run.cpu_after_optimizations.txt").write_text(
+        "%fused_computation.7 (param_0.1: f32[1600], param_1.2: f32[306]) -> f32[1600,306] {\n"
+        "  %param_0.1 = f32[1600]{0} parameter(0)\n"
+        "  %param_1.2 = f32[306]{0} parameter(1)\n"
+        "  %constant.3 = f32[] constant(2)\n"
+        "  %broadcast.4 = f32[1600,306]{1,0} broadcast(%param_0.1), dimensions={0}\n"
+        "  %broadcast.5 = f32[1600,306]{1,0} broadcast(%param_1.2), dimensions={1}\n"
+        "  ROOT %multiply.6 = f32[1600,306]{1,0} multiply(%broadcast.4, %broadcast.5)\n"
+        "}\n\n"
+        "ENTRY %main.9 (p: f32[1600], q: f32[306]) -> f32[1600,306] {\n"
+        "  %p = f32[1600]{0} parameter(0)\n"
+        "  %q = f32[306]{0} parameter(1)\n"
+        "  ROOT %multiply_fusion.2 = f32[1600,306]{1,0} fusion(%p, %q), kind=kLoop, "
+        "calls=%fused_computation.7\n"
+        "}\n"
+    )
+    assert op_profile.fused_sizes(tmp_path) == {"multiply_fusion.2": 3}
