@@ -279,3 +279,26 @@ def test_combine_refuses_parts_of_another_setting(parts, tmp_path):
     with pytest.raises(ValueError, match=r"not a finished rainbow-minatar run .no summary.md"):
         rainbow_minatar.combine(tmp_path / "joined", other)
     assert not (tmp_path / "joined").exists()
+
+
+def test_the_committed_games_are_what_their_parts_give(tmp_path):
+    """docs/experiments/rainbow-minatar-full: each game's per_seed.csv, curve.csv and
+    summary.md, joined again from its committed parts with this version's rule, equal the
+    committed ones."""
+    import shutil
+    from pathlib import Path
+
+    committed = Path(__file__).resolve().parents[2] / "docs/experiments/rainbow-minatar-full"
+    games = sorted(p.parent.name for p in committed.glob("*/combined.json"))
+    assert games, f"no game joined from parts under {committed}"
+    for game in games:
+        copy = tmp_path / game
+        shutil.copytree(committed / game, copy)
+        text = rainbow_minatar.combine(copy)
+        assert text == (committed / game / "summary.md").read_text(), game
+        per_seed = (copy / "per_seed.csv").read_bytes()
+        assert per_seed == (committed / game / "per_seed.csv").read_bytes()
+        # The curves are means over seeds: NumPy's sums may round otherwise on another CPU.
+        pd.testing.assert_frame_equal(
+            pd.read_csv(copy / "curve.csv"), pd.read_csv(committed / game / "curve.csv"), rtol=1e-6
+        )
