@@ -366,13 +366,14 @@ def learn(
     """``gradient_steps`` updates; an update whose loss or gradient norm is not finite is not
     applied, and freezes the seed and marks it diverged (:func:`guarded_update`).
     ``noise``: :func:`draw_update_noise`'s, else each update draws its own from ``key`` (the
-    same numbers). Returns the state, the mean loss and the mean Q."""
+    same draws, to the last bits XLA's compilation may change). Returns the state, the mean
+    loss and the mean Q."""
     c = plan.config
 
     def gradient_step(carry, xs):
         params, opt_state, diverged, diverged_step, *tree = carry
         step_key, drawn = xs
-        noise_key = (step_key if drawn is None else drawn) if c.noisy else None
+        step_noise = (step_key if drawn is None else drawn) if c.noisy else None
         target_params = state.target_params if c.target_network else params
         if c.prioritized_replay:
             buffer = state.buffer.replace(priorities=tree[0])
@@ -381,7 +382,7 @@ def learn(
                 buffer, step_key, plan.batch_size, c.n_steps, state.hyper.gamma, beta
             )
             params, opt_state, loss, q_mean, finite, errors = guarded_update(
-                plan, params, target_params, opt_state, batch, diverged, noise_key, True
+                plan, params, target_params, opt_state, batch, diverged, step_noise, True
             )
             # (error + ε)^α where the update was applied; elsewhere the old priorities.
             fresh = (errors + c.priority_epsilon) ** state.hyper.priority_exponent
@@ -396,7 +397,7 @@ def learn(
             else:
                 batch = replay.latest(state.buffer, t, c.n_steps, state.hyper.gamma)
             params, opt_state, loss, q_mean, finite = guarded_update(
-                plan, params, target_params, opt_state, batch, diverged, noise_key
+                plan, params, target_params, opt_state, batch, diverged, step_noise
             )
         newly = ~finite & ~diverged
         diverged_step = jnp.where(newly, (t + 1) * c.num_envs, diverged_step)
@@ -444,7 +445,7 @@ def train_step(
     learning, key = should_learn(plan, t), step_keys(plan, state.seed, t).learn
     noise = None
     if plan.config.noisy:
-        # Drawn in a loop of its own, the same numbers: drawn inside learn's, XLA fuses the
+        # Drawn in a loop of its own, the same draws: drawn inside learn's, XLA fuses the
         # draw into the loops that form each noisy kernel and computes it again for every
         # element of the kernel (docs/benchmarks.md#op-by-op).
         def draw(_):
