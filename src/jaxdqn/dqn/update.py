@@ -112,7 +112,8 @@ def noise_rngs(config: DQNConfig, key: jax.Array | None, stream: int) -> dict[st
 
 #: An update's noise: ``None`` (no noisy layers), its key (each network call draws from it),
 #: or both streams' draws made ahead (``agent.draw_update_noise``: each noisy layer's ``p``
-#: and ``q``, the ``"noise"`` collection ``NoisyDense`` reads). The same numbers either way.
+#: and ``q``, the ``"noise"`` collection ``NoisyDense`` reads). The same draws either way, to
+#: float32 rounding (XLA compiles them into other loops).
 Noise = jax.Array | tuple[Any, Any] | None
 
 
