@@ -156,6 +156,7 @@ def test_a_manifest_that_is_not_an_object_is_refused(tmp_path):
 ENV_CASES = {
     "JAXDQN_CPU_DEVICES": "abc",
     "JAXDQN_UNROLLED_THREEFRY": "banana",
+    "JAXDQN_CACHE_MAX_BYTES": "lots",
 }
 
 

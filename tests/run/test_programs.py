@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import logging
+import os
 
 import jax
 import numpy as np
@@ -37,20 +38,28 @@ def test_a_stored_program_runs_without_tracing_and_bit_identically(tmp_path, mon
     process loads the executables, traces and lowers nothing, and gives the same bits; a
     compile the compilation cache served keeps no executable (XLA:CPU cannot serialize such a
     copy again); torn files are made again; a program export refuses runs as the plain
-    ``jit``, with the same bits."""
+    ``jit``, with the same bits. Each file written has the cache folder trimmed to its bound
+    around it, and each file read is marked used (its time renewed) for that trim."""
     from jax._src import compiler
+
+    from jaxdqn import process
 
     store = tmp_path / "programs"
     monkeypatch.setattr(programs, "store_dir", lambda: store)
     _new_process()
+    trimmed = []
     with monkeypatch.context() as patch:  # a fresh compile, as with an empty compilation cache
         patch.setattr(compiler, "_cache_read", lambda *args, **kwargs: (None, None))
+        patch.setattr(process, "trim_applied_cache", lambda keep=None: trimmed.append(keep))
         first = jaxdqn.train(CONFIG, "Tank-v0", seeds=2, progress=False)
     files = sorted(store.iterdir())
+    assert sorted(trimmed) == files  # each file written, kept by the trim that follows it
     assert {f.name.split("-")[0] for f in files} == {"init_groups", "run_groups"}, files
     exported, executables = sorted(store.glob("*.exported")), sorted(store.glob("*.executable"))
     assert len(exported) == 2 and len(executables) == 2, files  # one device: 2 seeds, 1 group
 
+    for f in files:
+        os.utime(f, (1, 1))
     _new_process()
     traced = []
     original = device.iteration
@@ -68,6 +77,7 @@ def test_a_stored_program_runs_without_tracing_and_bit_identically(tmp_path, mon
         loaded = jaxdqn.train(CONFIG, "Tank-v0", seeds=2, progress=False)
     assert not traced
     _assert_same(first, loaded)
+    assert all(f.stat().st_mtime > 1 for f in executables)  # read: marked used
 
     # A compile the compilation cache serves (reported as JAX reports a hit; the first run
     # filled the cache): its program is kept, its executable is not.

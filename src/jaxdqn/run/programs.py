@@ -30,6 +30,11 @@ program on the CPU, which the next device (under the same lock) reads and loads;
 every device runs the same machine code, so a seed's numbers stay those of a per-device
 compile (tests/run/test_programs.py).
 
+The store shares the cache folder's bound (``JAXDQN_CACHE_MAX_BYTES``): after each file it
+writes, the folder's least recently used files are deleted until it fits
+(``process.trim_cache``); a read renews a file's time. A file deleted under another process
+is exported or compiled again there, as a missing one is.
+
 The files are the user's own cache, as trusted as the compilation cache's: a program and
 its output's tree structure, an executable and its trees (``pickle``). A program that cannot
 be read is exported again, an executable that cannot be loaded deleted and compiled again.
@@ -188,10 +193,26 @@ class StoredProgram:
         return exported, out["tree"]
 
 
+def _used(path: Path) -> None:
+    """Mark a file used now, for the cache folder's least-recently-used trim."""
+    try:
+        os.utime(path)
+    except OSError:
+        pass
+
+
+def _kept(path: Path) -> None:
+    """After ``path`` is written: the cache folder trimmed to its bound, ``path`` kept."""
+    from jaxdqn.process import trim_applied_cache
+
+    trim_applied_cache(keep=path)
+
+
 def _read(path: Path) -> tuple[Any, Any] | None:
     try:
         with open(path, "rb") as file:
             blob, out_tree = pickle.load(file)
+        _used(path)
         return jax.export.deserialize(blob), out_tree
     except FileNotFoundError:
         return None
@@ -211,6 +232,8 @@ def _write(path: Path, exported: Any, out_tree: Any) -> None:
         os.replace(temporary, path)
     except OSError as error:
         log.warning("jaxdqn: could not keep the lowered program in %s (%s)", path, error)
+    else:
+        _kept(path)
 
 
 #: Per compiling thread (each device compiles in its own): whether its last compile was
@@ -278,6 +301,7 @@ def _read_executable(path: Path, device: Any) -> tuple[Any, Any] | None:
             compiled = serialize_executable.deserialize_and_load(
                 blob, in_tree, flat_out_tree, backend=device.client, execution_devices=[device]
             )
+        _used(path)
         return compiled, out_tree
     except FileNotFoundError:
         return None
@@ -299,6 +323,8 @@ def _write_executable(path: Path, compiled: Any, out_tree: Any) -> None:
         os.replace(temporary, path)
     except Exception as error:  # an executable that cannot be kept is compiled next time
         log.warning("jaxdqn: could not keep the executable in %s (%s)", path, error)
+    else:
+        _kept(path)
 
 
 # -- one compile for every CPU device of a process ----------------------------------------------

@@ -1,0 +1,71 @@
+"""The cache folder's bound (``JAXDQN_CACHE_MAX_BYTES``): sizes read, the least recently used
+files deleted first, the file just written and everything that is not a program kept."""
+
+import os
+
+import pytest
+
+from jaxdqn import process
+
+
+@pytest.mark.parametrize(
+    ("text", "size"),
+    [("4G", 4 * 2**30), ("512M", 512 * 2**20), ("1.5GiB", int(1.5 * 2**30)),
+     ("2000000", 2_000_000), ("none", None), ("-1", None)],
+)  # fmt: skip
+def test_sizes_are_read_with_their_units(text, size):
+    assert process.parse_bytes(text, "JAXDQN_CACHE_MAX_BYTES") == size
+
+
+@pytest.mark.parametrize("text", ["lots", "0", "100K", "-5G", "inf", "nan", ""])
+def test_a_bad_size_is_refused_naming_the_setting_and_the_value(text):
+    with pytest.raises(ValueError, match=f"JAXDQN_CACHE_MAX_BYTES={text!r}"):
+        process.parse_bytes(text, "JAXDQN_CACHE_MAX_BYTES")
+
+
+def test_configure_refuses_a_bad_bound_before_applying_anything():
+    with pytest.raises(ValueError, match="cache_max_bytes=1000"):
+        process.configure(cache_max_bytes=1000)
+    with pytest.raises(ValueError, match="cache_max_bytes='big'"):
+        process.configure(cache_max_bytes="big")
+
+
+def _file(path, size, used):
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_bytes(b"x" * size)
+    os.utime(path, (used, used))
+    return path
+
+
+def test_the_least_recently_used_programs_go_first_until_the_folder_fits(tmp_path):
+    mib = 2**20
+    store = tmp_path / "programs"
+    oldest = _file(tmp_path / "jit_a-1-cache", mib, 100)
+    stamp = _file(tmp_path / "jit_a-1-atime", 8, 100)  # JAX's own eviction's stamp, if on
+    written = _file(store / "run_groups-2.executable", 2 * mib, 200)  # old, but just written
+    middle = _file(store / "run_groups-3.exported", mib, 300)
+    recent = _file(tmp_path / "jit_b-4-cache", mib, 400)
+    newest = _file(store / "run_groups-5.executable", mib, 500)
+    other = _file(tmp_path / "notes.txt", 5 * mib, 50)  # not a program: never counted
+    temporary = _file(store / "run_groups-6.exported.123.tmp", mib, 50)  # another's write
+    process.trim_cache(tmp_path, 4 * mib, keep=written)
+    assert not oldest.exists() and not stamp.exists() and not middle.exists()
+    assert all(p.exists() for p in (written, recent, newest, other, temporary))
+    process.trim_cache(tmp_path, 2 * mib)  # nothing kept by name: the oldest goes now
+    assert not written.exists() and recent.exists() and newest.exists()
+
+
+def test_a_later_access_counts_as_use(tmp_path):
+    mib = 2**20
+    read = _file(tmp_path / "programs" / "a.executable", mib, 100)
+    os.utime(read, (900, 100))  # read at 900 (its access time), written at 100
+    unread = _file(tmp_path / "programs" / "b.executable", mib, 500)
+    process.trim_cache(tmp_path, mib)
+    assert read.exists() and not unread.exists()
+
+
+def test_no_bound_deletes_nothing(tmp_path):
+    kept = _file(tmp_path / "programs" / "a.exported", 3 * 2**20, 1)
+    process.trim_cache(tmp_path, None)
+    process.trim_cache(tmp_path / "absent", 2**20)
+    assert kept.exists()
