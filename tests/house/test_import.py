@@ -115,10 +115,11 @@ jaxdqn.train
 from jaxdqn.envs.resolve import resolve
 from jaxdqn.run import device, loop  # the driver a pure-JAX environment trains with
 resolve("Tank-v0")
-print(json.dumps({name: name in sys.modules for name in ("gymnasium", "packaging")}))
+print(json.dumps({name: name in sys.modules for name in ("gymnasium", "packaging", "chex")}))
 """
 
 
-def test_a_train_on_a_jax_environment_imports_neither_gymnasium_nor_packaging():
-    # Each took a share of the import a ``train`` needs that such a train never uses.
-    assert run_python(JAX_ENV_PATH) == {"gymnasium": False, "packaging": False}
+def test_a_train_on_a_jax_environment_imports_neither_gymnasium_nor_packaging_nor_chex():
+    # Each took a share of the import a ``train`` needs that such a train never uses (chex's
+    # shape checks run while tracing, which a run from the program store skips).
+    assert run_python(JAX_ENV_PATH) == {"gymnasium": False, "packaging": False, "chex": False}

@@ -13,7 +13,6 @@ import dataclasses
 from collections.abc import Callable
 from typing import Any, NamedTuple
 
-import chex
 import jax
 import jax.numpy as jnp
 import optax
@@ -247,7 +246,12 @@ def act(plan: Plan, state: SeedState, t: jax.Array) -> tuple[jax.Array, jax.Arra
 
 def store(plan: Plan, state: SeedState, t: jax.Array, action, step: Transition) -> SeedState:
     """Store transition ``t`` and count the episodes it ended."""
-    # Checked while tracing (free at run time): a driver hands one seed's E copies.
+    # Checked while tracing (free at run time): a driver hands one seed's E copies. chex is
+    # imported here, not with the module: its import (with toolz) took ~0.1 s of the ~1.3 s a
+    # `train` needs to import (`python -X importtime -c "import jaxdqn; jaxdqn.train"`), and
+    # a run whose programs come from the store traces nothing.
+    import chex
+
     copies = plan.config.num_envs
     chex.assert_shape([action, step.reward, step.terminated, step.truncated], (copies,))
     chex.assert_shape([step.next_obs, step.final_obs], (copies, *plan.obs_shape))
