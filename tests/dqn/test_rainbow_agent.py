@@ -110,16 +110,33 @@ def test_the_update_noise_drawn_ahead_is_the_updates_own():
     env, env_params = Chain(), Chain().default_params
     plan = learner.make_plan(config, env, env_params)
     state = learner.init_seed(plan, jnp.int32(3), Hyper.from_config(config), env_params)
-    state = jax.jit(
-        lambda s: jax.lax.fori_loop(0, 120, lambda t, s: learner.iteration(plan, s, t)[0], s)
-    )(state)
+
+    def fill(t, s):  # random transitions stored: a buffer to learn from, without the act step
+        keys = jax.random.split(jax.random.fold_in(jax.random.key(5), t), 3)
+        copies = (config.num_envs,)
+        obs = jax.random.uniform(keys[0], copies + plan.obs_shape).astype(s.obs.dtype)
+        step = learner.Transition(
+            next_obs=obs,
+            final_obs=obs,
+            reward=jax.random.normal(keys[1], copies),
+            terminated=jax.random.bernoulli(keys[2], 0.2, copies),
+            truncated=jnp.zeros(copies, bool),
+        )
+        return learner.store(plan, s, t, jnp.full(copies, t % plan.num_actions), step)
+
     key, t = jax.random.key(9), jnp.int32(120)
-    own = jax.jit(lambda s: learner.learn(plan, s, key, t))(state)
-    drawn = jax.jit(lambda s: learner.draw_update_noise(plan, s, key))(state)
+
+    def ways(s):  # one compilation for every way
+        drawn = learner.draw_update_noise(plan, s, key)
+        own = learner.learn(plan, s, key, t)
+        ahead = learner.learn(plan, s, key, t, drawn)
+        swapped = learner.learn(plan, s, key, t, drawn[::-1])  # the two streams swapped
+        return drawn, own, ahead, swapped
+
+    state = jax.jit(lambda s: jax.lax.fori_loop(0, 120, fill, s))(state)
+    drawn, own, ahead, swapped = jax.jit(ways)(state)
     assert jax.tree.leaves(drawn)[0].shape[0] == 2  # one draw per gradient step
-    ahead = jax.jit(lambda s, d: learner.learn(plan, s, key, t, d))(state, drawn)
     jax.tree.map(lambda a, b: np.testing.assert_allclose(a, b, rtol=1e-5, atol=1e-8), own, ahead)
-    swapped = jax.jit(lambda s, d: learner.learn(plan, s, key, t, d[::-1]))(state, drawn)
     assert not np.array_equal(
         own[0].params["params"]["NoisyDense_0"]["kernel_mu"],
         swapped[0].params["params"]["NoisyDense_0"]["kernel_mu"],
