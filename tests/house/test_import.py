@@ -7,6 +7,8 @@ import os
 import subprocess
 import sys
 
+from xla_flags import suite_flags
+
 SNAPSHOT = """
 import json, os, signal, sys
 def snapshot():
@@ -51,6 +53,8 @@ print(json.dumps({"before": before, "after": after, "status": jaxdqn.process.sta
 def run_python(code: str) -> dict:
     env = {k: v for k, v in os.environ.items() if not k.startswith(("JAXDQN_", "XLA_FLAGS"))}
     env["JAXDQN_CACHE_DIR"] = "off"
+    if suite_flags():  # the suite's optimisation level alone: its compiles are the fast ones
+        env["XLA_FLAGS"] = suite_flags()
     out = subprocess.run(
         [sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=300
     )
