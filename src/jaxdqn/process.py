@@ -46,19 +46,23 @@ DEFAULT_CACHE_MAX_BYTES = 4 * 2**30
 _UNITS = {"": 1, "K": 2**10, "M": 2**20, "G": 2**30, "T": 2**40}
 
 
-def parse_bytes(text: str, name: str) -> int | None:
-    """``"512M"``, ``"4G"``, ``"1000000"`` as bytes (at least 1M); ``"none"``: no bound."""
-    value = text.strip().upper().removesuffix("IB").removesuffix("B")
-    if value in ("NONE", "-1"):
+def parse_bytes(value: str | int, name: str) -> int | None:
+    """``"512M"``, ``"4G"``, ``"1000000"`` or an integer as bytes (at least 1M); ``"none"`` or
+    -1: no bound. Anything else is refused naming ``name`` and the value."""
+    text = str(value) if isinstance(value, int) and not isinstance(value, bool) else value
+    if not isinstance(text, str):
+        text = ""  # a bool, a float, None: refused below
+    text = text.strip().upper().removesuffix("IB").removesuffix("B")
+    if text in ("NONE", "-1"):
         return None
-    unit = value[-1:] if value[-1:] in _UNITS else ""
+    unit = text[-1:] if text[-1:] in _UNITS else ""
     try:
-        number = float(value[: len(value) - len(unit)]) * _UNITS[unit]
+        number = float(text[: len(text) - len(unit)]) * _UNITS[unit]
     except ValueError:
         number = math.nan
     if not (2**20 <= number < math.inf):
         raise ValueError(
-            f"{name}={text!r}: must be a size of at least 1M (bytes, or with K, M, G or T, "
+            f"{name}={value!r}: must be a size of at least 1M (bytes, or with K, M, G or T, "
             "as in '4G'), or 'none' for no bound"
         )
     return int(number)
@@ -137,8 +141,10 @@ def enable_compilation_cache(
     directory: str | os.PathLike | None, max_bytes: int | None = DEFAULT_CACHE_MAX_BYTES
 ) -> bool:
     """Keep compiled programs in ``directory`` across processes (None: leave JAX's setting),
-    the folder trimmed to ``max_bytes`` now and after each stored program (``trim_cache``)."""
+    the folder trimmed to ``max_bytes`` now and after each stored program (``trim_cache``).
+    False where the cache is off (no folder, or one that cannot be made): nothing is trimmed."""
     if directory is None:
+        _applied["cache_dir"] = None
         return False
     import jax
 
@@ -147,6 +153,7 @@ def enable_compilation_cache(
         directory.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         log.warning("jaxdqn: compilation cache off: %s is not writable (%s)", directory, error)
+        _applied["cache_dir"] = None
         return False
     jax.config.update("jax_compilation_cache_dir", str(directory))
     jax.config.update("jax_persistent_cache_min_compile_time_secs", 0.5)
@@ -173,16 +180,8 @@ def configure(
     (bytes, or a size such as ``"4G"``; ``True``: the default, ``None``: no bound).
     Returns what was applied.
     """
-    if isinstance(cache_max_bytes, str):
+    if cache_max_bytes is not True and cache_max_bytes is not None:
         cache_max_bytes = parse_bytes(cache_max_bytes, "cache_max_bytes")
-    elif cache_max_bytes is not True and cache_max_bytes is not None and (
-        isinstance(cache_max_bytes, bool) or not isinstance(cache_max_bytes, int)
-        or cache_max_bytes < 2**20
-    ):  # fmt: skip
-        raise ValueError(
-            f"cache_max_bytes={cache_max_bytes!r}: must be at least 2**20 bytes, a size such "
-            "as '4G', None for no bound, or True for the default"
-        )
     first = not _applied.get("setup")
     _applied["setup"] = True
     if cpu_devices == 0:
@@ -206,8 +205,7 @@ def configure(
             directory = None if cache_dir in (False, None) else cache_dir
         if cache_max_bytes is True:
             cache_max_bytes = _cache_max_bytes_setting()
-        if not enable_compilation_cache(directory, cache_max_bytes):
-            _applied["cache_dir"] = None
+        enable_compilation_cache(directory, cache_max_bytes)
     elif first:
         _default_cache()
     if first:
@@ -247,8 +245,7 @@ def _default_cache() -> None:
     except ValueError as error:
         _errors.append(str(error))
         max_bytes = DEFAULT_CACHE_MAX_BYTES
-    if not enable_compilation_cache(_cache_setting(), max_bytes):
-        _applied["cache_dir"] = None
+    enable_compilation_cache(_cache_setting(), max_bytes)
 
 
 def _log_applied() -> None:

@@ -23,11 +23,27 @@ def test_a_bad_size_is_refused_naming_the_setting_and_the_value(text):
         process.parse_bytes(text, "JAXDQN_CACHE_MAX_BYTES")
 
 
-def test_configure_refuses_a_bad_bound_before_applying_anything():
-    with pytest.raises(ValueError, match="cache_max_bytes=1000"):
-        process.configure(cache_max_bytes=1000)
-    with pytest.raises(ValueError, match="cache_max_bytes='big'"):
-        process.configure(cache_max_bytes="big")
+@pytest.mark.parametrize(("value", "size"), [(2**20, 2**20), (3 * 2**30, 3 * 2**30), (-1, None)])
+def test_an_integer_size_is_read_as_the_text_would_be(value, size):
+    assert process.parse_bytes(value, "cache_max_bytes") == size
+
+
+@pytest.mark.parametrize("value", [1000, "big", False, 4.0e9, 0])
+def test_configure_refuses_a_bad_bound_before_applying_anything(value):
+    before = process.status()
+    with pytest.raises(ValueError, match=f"cache_max_bytes={value!r}"):
+        process.configure(cache_max_bytes=value)
+    assert process.status() == before
+
+
+def test_a_folder_that_cannot_be_made_leaves_the_cache_off(tmp_path, monkeypatch, caplog):
+    monkeypatch.setattr(process, "_applied", {**process._applied, "cache_dir": str(tmp_path)})
+    blocker = tmp_path / "a-file"
+    blocker.write_text("")
+    assert process.configure(cache_dir=blocker / "cache")["cache_dir"] is None
+    assert "not writable" in caplog.text
+    process._applied["cache_dir"] = str(tmp_path)
+    assert process.configure(cache_dir=False)["cache_dir"] is None
 
 
 def _file(path, size, used):
