@@ -17,6 +17,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import time
 from pathlib import Path
 
 from jaxdqn.devices import configure_cpu_devices
@@ -80,6 +81,10 @@ def _cache_max_bytes_setting() -> int | None:
 _CACHE_FILES = ("-cache", ".exported", ".executable")
 
 
+#: A program store's temporary file older than this (seconds) is a killed writer's: deleted.
+STALE_TEMPORARY_SECONDS = 3600.0
+
+
 def trim_cache(
     directory: str | os.PathLike, max_bytes: int | None, keep: Path | None = None
 ) -> None:
@@ -87,24 +92,34 @@ def trim_cache(
     until they hold at most ``max_bytes`` (None: no bound), never ``keep``. Last use is a
     file's access or modification time, whichever is later (the program store renews both
     when it reads a file; JAX's reads renew the access time where the filesystem keeps it).
-    A file deleted under another process is compiled, or exported, again there."""
-    if max_bytes is None:
-        return
+    A file deleted under another process is compiled, or exported, again there. The program
+    store's temporary files left by a killed writer (``.tmp``, an hour old) go whatever the
+    bound."""
     files, total = [], 0
+    stale = time.time() - STALE_TEMPORARY_SECONDS
     for folder in (Path(directory), Path(directory) / "programs"):
         try:
             entries = list(os.scandir(folder))
         except FileNotFoundError:
             continue
         for entry in entries:
-            if not entry.name.endswith(_CACHE_FILES) or not entry.is_file(follow_symlinks=False):
+            store_temporary = folder.name == "programs" and entry.name.endswith(".tmp")
+            if not (store_temporary or entry.name.endswith(_CACHE_FILES)):
                 continue
             try:
+                if not entry.is_file(follow_symlinks=False):
+                    continue
                 stat = entry.stat()
             except FileNotFoundError:  # deleted by another process meanwhile
                 continue
+            if store_temporary:
+                if stat.st_mtime < stale:
+                    Path(entry.path).unlink(missing_ok=True)
+                continue
             files.append((max(stat.st_atime, stat.st_mtime), entry.path, stat.st_size))
             total += stat.st_size
+    if max_bytes is None:
+        return
     for _, path, size in sorted(files):
         if total <= max_bytes:
             break

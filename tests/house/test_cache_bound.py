@@ -2,6 +2,7 @@
 files deleted first, the file just written and everything that is not a program kept."""
 
 import os
+import time
 
 import pytest
 
@@ -63,7 +64,7 @@ def test_the_least_recently_used_programs_go_first_until_the_folder_fits(tmp_pat
     recent = _file(tmp_path / "jit_b-4-cache", mib, 400)
     newest = _file(store / "run_groups-5.executable", mib, 500)
     other = _file(tmp_path / "notes.txt", 5 * mib, 50)  # not a program: never counted
-    temporary = _file(store / "run_groups-6.exported.123.tmp", mib, 50)  # another's write
+    temporary = _file(store / "run_groups-6.exported.123.tmp", mib, time.time())  # being written
     process.trim_cache(tmp_path, 4 * mib, keep=written)
     assert not oldest.exists() and not stamp.exists() and not middle.exists()
     assert all(p.exists() for p in (written, recent, newest, other, temporary))
@@ -80,8 +81,19 @@ def test_a_later_access_counts_as_use(tmp_path):
     assert read.exists() and not unread.exists()
 
 
-def test_no_bound_deletes_nothing(tmp_path):
+def test_no_bound_deletes_no_program(tmp_path):
     kept = _file(tmp_path / "programs" / "a.exported", 3 * 2**20, 1)
     process.trim_cache(tmp_path, None)
     process.trim_cache(tmp_path / "absent", 2**20)
     assert kept.exists()
+
+
+@pytest.mark.parametrize("max_bytes", [None, 2**30])
+def test_a_killed_writers_temporary_file_goes_whatever_the_bound(tmp_path, max_bytes):
+    now = time.time()
+    store = tmp_path / "programs"
+    killed = _file(store / "a.executable.77.tmp", 10, now - process.STALE_TEMPORARY_SECONDS - 60)
+    writing = _file(store / "b.exported.78.tmp", 10, now - 60)
+    beside = _file(tmp_path / "c.tmp", 10, 1)  # not the store's: left to its owner
+    process.trim_cache(tmp_path, max_bytes)
+    assert not killed.exists() and writing.exists() and beside.exists()

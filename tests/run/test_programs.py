@@ -240,3 +240,21 @@ def test_four_cpu_devices_run_the_first_ones_executable_with_the_same_bits():
     seen = json.loads(line[len("RESULT") :])
     assert seen["loaded"] == [[d, True] for d in (1, 1, 2, 2, 3, 3)]  # init and chunk
     assert seen["same"]
+
+
+def test_a_failed_write_leaves_no_temporary_file(tmp_path, monkeypatch, caplog):
+    from jax.experimental import serialize_executable
+
+    class Exported:
+        def serialize(self):
+            return b"program"
+
+    def refuse(source, target):
+        raise OSError("no space left on device")
+
+    monkeypatch.setattr(programs.os, "replace", refuse)
+    monkeypatch.setattr(serialize_executable, "serialize", lambda compiled: (b"x", None, None))
+    programs._write(tmp_path / "programs" / "a.exported", Exported(), None)
+    programs._write_executable(tmp_path / "programs" / "a.executable", object(), None)
+    assert list((tmp_path / "programs").iterdir()) == []
+    assert caplog.text.count("no space left on device") == 2

@@ -201,6 +201,14 @@ def _used(path: Path) -> None:
         pass
 
 
+def _discard(temporary: Path) -> None:
+    """A failed write's temporary file removed (one a killed writer left goes with the trim)."""
+    try:
+        temporary.unlink(missing_ok=True)
+    except OSError:
+        pass
+
+
 def _kept(path: Path) -> None:
     """After ``path`` is written: the cache folder trimmed to its bound, ``path`` kept."""
     from jaxdqn.process import trim_applied_cache
@@ -224,14 +232,15 @@ def _read(path: Path) -> tuple[Any, Any] | None:
 def _write(path: Path, exported: Any, out_tree: Any) -> None:
     """Written whole or not at all (a temporary file renamed); a store that cannot be written
     costs the next process its tracing, nothing else."""
+    temporary = path.with_name(f"{path.name}.{os.getpid()}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        temporary = path.with_name(f"{path.name}.{os.getpid()}.tmp")
         with open(temporary, "wb") as file:
             pickle.dump((exported.serialize(), out_tree), file)
         os.replace(temporary, path)
     except OSError as error:
         log.warning("jaxdqn: could not keep the lowered program in %s (%s)", path, error)
+        _discard(temporary)
     else:
         _kept(path)
 
@@ -315,14 +324,15 @@ def _write_executable(path: Path, compiled: Any, out_tree: Any) -> None:
     """One device's executable, beside its exported program (written as ``_write`` does)."""
     from jax.experimental import serialize_executable
 
+    temporary = path.with_name(f"{path.name}.{os.getpid()}.tmp")
     try:
         blob, in_tree, flat_out_tree = serialize_executable.serialize(compiled)
-        temporary = path.with_name(f"{path.name}.{os.getpid()}.tmp")
         with open(temporary, "wb") as file:
             pickle.dump((blob, in_tree, flat_out_tree, out_tree), file)
         os.replace(temporary, path)
     except Exception as error:  # an executable that cannot be kept is compiled next time
         log.warning("jaxdqn: could not keep the executable in %s (%s)", path, error)
+        _discard(temporary)
     else:
         _kept(path)
 
