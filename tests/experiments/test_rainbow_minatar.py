@@ -302,3 +302,45 @@ def test_the_committed_games_are_what_their_parts_give(tmp_path):
         pd.testing.assert_frame_equal(
             pd.read_csv(copy / "curve.csv"), pd.read_csv(committed / game / "curve.csv"), rtol=1e-6
         )
+
+
+def test_the_docs_quote_the_committed_games():
+    """docs/experiments.md's results table per game is the committed per_seed.csv's, row for
+    row (no arm's numbers left from an earlier part), and each ablation the rule compared is
+    quoted with its paired difference and interval in the README, docs/experiments.md and
+    docs/algorithms/rainbow.md."""
+    from pathlib import Path
+
+    from jaxdqn.experiments import minatar
+
+    root = Path(__file__).resolve().parents[2]
+    experiments = (root / "docs/experiments.md").read_text()
+    quoting = {name: (root / name).read_text() for name in
+               ("README.md", "docs/experiments.md", "docs/algorithms/rainbow.md")}  # fmt: skip
+    score = f"final_{rainbow_minatar.WINDOW}_episodes_mean"
+    games = sorted((root / "docs/experiments/rainbow-minatar-full").glob("*/per_seed.csv"))
+    assert games
+    for path in games:
+        game = path.parent.name
+        per_seed = pd.read_csv(path)
+        link = f"experiments/rainbow-minatar-full/{game}/summary.md"
+        assert link in experiments, f"docs/experiments.md does not link {link}"
+        after = experiments[experiments.index(link) :].split("\n")
+        start = next(i for i, line in enumerate(after) if line.startswith("| arm |"))
+        rows = []
+        for line in after[start + 2 :]:
+            if not line.startswith("|"):
+                break
+            rows.append(line)
+        expected = [
+            f"| {label} | {len(r)} | {minatar.spread(r[score].to_numpy())} |"
+            for arm, label in rainbow_minatar.ARMS.items()
+            if len(r := per_seed[per_seed["arm"] == arm])
+        ]
+        assert rows == expected, game
+        for row in rainbow_minatar.verdicts(per_seed).itertuples():
+            if not math.isfinite(row.ci95_low):
+                continue
+            quote = f"{row.difference:+.2f} [95% CI {row.ci95_low:+.2f}, {row.ci95_high:+.2f}]"
+            for name, text in quoting.items():
+                assert quote in text, f"{name} does not quote {game}'s {row.arm}: {quote}"
