@@ -156,6 +156,17 @@ def test_checkpoint_remove_keeps_files_it_did_not_write(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["step_mine"]
 
 
+def test_checkpoint_remove_deletes_the_temporary_of_a_save_killed_before_its_rename(tmp_path):
+    """A SIGKILL inside ``atomic_write`` of ``latest.json`` leaves ``.latest.json.<8>.tmp``;
+    the finished run's ``remove`` must take it, or the checkpoint folder stays
+    (tests/cli/test_sigkill_resume.py found one under load)."""
+    (tmp_path / "step_000000000250").mkdir()
+    (tmp_path / "latest.json").write_text("{}")
+    (tmp_path / ".latest.json.2uojk1pz.tmp").write_text("{")
+    ckpt.remove(tmp_path)
+    assert not tmp_path.exists()
+
+
 def test_a_second_writer_is_refused_naming_the_holder(tmp_path):
     out = tmp_path / "run"
     out.mkdir()

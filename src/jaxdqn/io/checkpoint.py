@@ -28,6 +28,8 @@ from jaxdqn.config import DQNConfig
 from jaxdqn.io.rundir import atomic_write
 
 _STEP_DIR = re.compile(r"step_\d{12}")
+# ``rundir.atomic_write``'s temporary file for ``latest.json`` (``mkstemp``: 8 characters).
+_LATEST_TEMPORARY = re.compile(r"\.latest\.json\.[A-Za-z0-9_]{8}\.tmp")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -162,13 +164,18 @@ def _os_error_code(error: BaseException) -> int | None:
 
 
 def remove(directory: str | Path) -> None:
-    """Delete the checkpoints ``save`` wrote into ``directory`` (and it, once empty)."""
+    """Delete the checkpoints ``save`` wrote into ``directory`` (and it, once empty), with
+    the temporary ``latest.json`` of a save killed before its rename."""
     directory = Path(directory)
     if not directory.is_dir():
         return
     for entry in directory.iterdir():
-        if _STEP_DIR.fullmatch(entry.name) and entry.is_dir() and not entry.is_symlink():
+        if entry.is_symlink():
+            continue
+        if _STEP_DIR.fullmatch(entry.name) and entry.is_dir():
             shutil.rmtree(entry)
+        elif _LATEST_TEMPORARY.fullmatch(entry.name) and entry.is_file():
+            entry.unlink(missing_ok=True)
     (directory / "latest.json").unlink(missing_ok=True)
     try:
         directory.rmdir()
