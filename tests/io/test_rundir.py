@@ -13,10 +13,13 @@ from cli_args import TINY
 from jaxdqn import TrainResult
 from jaxdqn.cli import main
 from jaxdqn.io import checkpoint as ckpt
+from jaxdqn.io import rundir
 from jaxdqn.io.rundir import (
     DirectoryLock,
     OutputError,
+    atomic_write,
     foreign_entries,
+    is_interrupted_write,
     prepare_output,
     remove_owned,
     staging_path,
@@ -165,6 +168,28 @@ def test_checkpoint_remove_deletes_the_temporary_of_a_save_killed_before_its_ren
     (tmp_path / ".latest.json.2uojk1pz.tmp").write_text("{")
     ckpt.remove(tmp_path)
     assert not tmp_path.exists()
+
+
+def test_an_interrupted_write_is_known_by_the_name_atomic_write_gives_it(tmp_path, monkeypatch):
+    """The temporary file a kill leaves inside ``atomic_write`` is skipped as jaxdqn's own;
+    a user's file that merely ends in ``.tmp`` is not."""
+    temporaries = []
+
+    def killed(source, destination):
+        temporaries.append(os.path.basename(source))
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(rundir.os, "replace", killed)
+    with pytest.raises(KeyboardInterrupt):
+        atomic_write(tmp_path / "results.json", b"{}")
+    monkeypatch.undo()
+    (name,) = temporaries
+    assert is_interrupted_write(name) and is_interrupted_write(name, "results.json")
+    assert not is_interrupted_write(name, "latest.json")
+    _finished_run(tmp_path)
+    (tmp_path / name).write_text("{")  # what the kill left (atomic_write removed its own)
+    (tmp_path / ".notes.tmp").write_text("mine")
+    assert foreign_entries(tmp_path) == [".notes.tmp"]
 
 
 def test_a_second_writer_is_refused_naming_the_holder(tmp_path):

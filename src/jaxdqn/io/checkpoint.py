@@ -25,11 +25,9 @@ import numpy as np
 
 from jaxdqn import interrupts
 from jaxdqn.config import DQNConfig
-from jaxdqn.io.rundir import atomic_write
+from jaxdqn.io.rundir import atomic_write, is_interrupted_write
 
 _STEP_DIR = re.compile(r"step_\d{12}")
-# ``rundir.atomic_write``'s temporary file for ``latest.json`` (``mkstemp``: 8 characters).
-_LATEST_TEMPORARY = re.compile(r"\.latest\.json\.[A-Za-z0-9_]{8}\.tmp")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -174,7 +172,7 @@ def remove(directory: str | Path) -> None:
             continue
         if _STEP_DIR.fullmatch(entry.name) and entry.is_dir():
             shutil.rmtree(entry)
-        elif _LATEST_TEMPORARY.fullmatch(entry.name) and entry.is_file():
+        elif is_interrupted_write(entry.name, "latest.json") and entry.is_file():
             entry.unlink(missing_ok=True)
     (directory / "latest.json").unlink(missing_ok=True)
     try:

@@ -99,16 +99,17 @@ def foreign_entries(directory: Path) -> list[str]:
             rel = prefix + name
             if rel in owned or (not prefix and _is_bookkeeping(directory, name)):
                 continue
-            if name.startswith(".") and name.endswith(".tmp"):
-                continue  # an atomic write that a kill interrupted
+            if is_interrupted_write(name):
+                continue
             foreign.append(rel)
         dirs[:] = [d for d in dirs if not os.path.islink(os.path.join(root, d))]
     return sorted(foreign)
 
 
 # What an orbax checkpoint folder holds at its top level: jaxdqn's record of the latest step,
-# one folder per saved step, and the temporary folders and files of a save in progress.
-_CHECKPOINT_ENTRY = re.compile(r"latest\.json|step_\d+(\.orbax-checkpoint-tmp.*)?|\..*\.tmp")
+# one folder per saved step, and the temporary folders of a save in progress (its temporary
+# ``latest.json`` is an interrupted ``atomic_write``).
+_CHECKPOINT_ENTRY = re.compile(r"latest\.json|step_\d+(\.orbax-checkpoint-tmp.*)?")
 
 
 def _foreign_in_subtree(folder: Path, prefix: str) -> list[str]:
@@ -134,7 +135,7 @@ def _foreign_in_checkpoint(folder: Path, named_calls: bool) -> list[str]:
         path = folder / name
         if os.path.islink(path):
             left.append(name)
-        elif _CHECKPOINT_ENTRY.fullmatch(name):
+        elif _CHECKPOINT_ENTRY.fullmatch(name) or is_interrupted_write(name):
             continue
         elif named_calls and path.is_dir() and (path / "latest.json").is_file():
             left += [f"{name}/{n}" for n in _foreign_in_checkpoint(path, named_calls=False)]
@@ -198,7 +199,7 @@ def _remove_subtree_but_foreign(folder: Path, name: str) -> None:
         remove_owned(folder)
         return
     for entry in os.listdir(folder):
-        if _CHECKPOINT_ENTRY.fullmatch(entry):
+        if _CHECKPOINT_ENTRY.fullmatch(entry) or is_interrupted_write(entry):
             _remove_inside(folder, entry, subtree=True)
 
 
@@ -219,6 +220,17 @@ def _open_parent(directory: Path, name: str) -> int | None:
         os.close(fd)
         fd = child
     return fd
+
+
+# ``atomic_write``'s temporary file for ``NAME``: ``.NAME.<mkstemp's 8 characters>.tmp``.
+_INTERRUPTED_WRITE = re.compile(r"\.(?P<target>.+)\.[a-z0-9_]{8}\.tmp")
+
+
+def is_interrupted_write(name: str, target: str | None = None) -> bool:
+    """Whether ``name`` is the temporary file of an ``atomic_write`` (of the file ``target``,
+    if given) that a kill left before its rename."""
+    match = _INTERRUPTED_WRITE.fullmatch(name)
+    return match is not None and target in (None, match["target"])
 
 
 def atomic_write(path: str | os.PathLike, data: bytes) -> None:

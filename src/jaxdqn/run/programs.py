@@ -230,16 +230,22 @@ def _read(path: Path) -> tuple[Any, Any] | None:
 
 
 def _write(path: Path, exported: Any, out_tree: Any) -> None:
-    """Written whole or not at all (a temporary file renamed); a store that cannot be written
-    costs the next process its tracing, nothing else."""
+    """The exported program and its output tree, kept for the next process."""
+    _store(path, lambda: (exported.serialize(), out_tree), "lowered program")
+
+
+def _store(path: Path, record: Callable[[], tuple], what: str) -> None:
+    """``record()`` pickled to ``path`` whole or not at all (a temporary file renamed); a
+    store that cannot be written costs the next process its tracing or compile, nothing
+    else."""
     temporary = path.with_name(f"{path.name}.{os.getpid()}.tmp")
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(temporary, "wb") as file:
-            pickle.dump((exported.serialize(), out_tree), file)
+            pickle.dump(record(), file)
         os.replace(temporary, path)
-    except OSError as error:
-        log.warning("jaxdqn: could not keep the lowered program in %s (%s)", path, error)
+    except Exception as error:
+        log.warning("jaxdqn: could not keep the %s in %s (%s)", what, path, error)
         _discard(temporary)
     else:
         _kept(path)
@@ -324,17 +330,7 @@ def _write_executable(path: Path, compiled: Any, out_tree: Any) -> None:
     """One device's executable, beside its exported program (written as ``_write`` does)."""
     from jax.experimental import serialize_executable
 
-    temporary = path.with_name(f"{path.name}.{os.getpid()}.tmp")
-    try:
-        blob, in_tree, flat_out_tree = serialize_executable.serialize(compiled)
-        with open(temporary, "wb") as file:
-            pickle.dump((blob, in_tree, flat_out_tree, out_tree), file)
-        os.replace(temporary, path)
-    except Exception as error:  # an executable that cannot be kept is compiled next time
-        log.warning("jaxdqn: could not keep the executable in %s (%s)", path, error)
-        _discard(temporary)
-    else:
-        _kept(path)
+    _store(path, lambda: (*serialize_executable.serialize(compiled), out_tree), "executable")
 
 
 # -- one compile for every CPU device of a process ----------------------------------------------
