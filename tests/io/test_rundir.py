@@ -192,6 +192,18 @@ def test_an_interrupted_write_is_known_by_the_name_atomic_write_gives_it(tmp_pat
     assert foreign_entries(tmp_path) == [".notes.tmp"]
 
 
+def test_removing_a_run_takes_the_temporary_files_a_kill_left(tmp_path):
+    """A run killed inside ``atomic_write`` leaves ``.NAME.<8>.tmp``; deleting the run (an
+    overwrite's old copy, a failed replacement) must take it, or the folder stays."""
+    run = tmp_path / "run"
+    _finished_run(run)
+    write_owned(run, "plots/curve.png", b"png")
+    (run / ".results.json.abcd1234.tmp").write_text("{")
+    (run / "plots" / ".curve.png.x1y2z3w4.tmp").write_text("p")
+    assert remove_owned(run) == []
+    assert not run.exists()
+
+
 def test_a_second_writer_is_refused_naming_the_holder(tmp_path):
     out = tmp_path / "run"
     out.mkdir()

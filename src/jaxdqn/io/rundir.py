@@ -145,8 +145,9 @@ def _foreign_in_checkpoint(folder: Path, named_calls: bool) -> list[str]:
 
 
 def remove_owned(directory: Path) -> list[str]:
-    """Delete what jaxdqn wrote in ``directory`` and then the empty folders (the directory
-    too, once empty). Returns the paths left, which jaxdqn did not write.
+    """Delete what jaxdqn wrote in ``directory`` (with the temporary files of writes a kill
+    interrupted) and then the empty folders (the directory too, once empty). Returns the
+    paths left, which jaxdqn did not write.
 
     Every path is reached folder by folder without following a link (``dir_fd`` and
     ``O_NOFOLLOW``): a listed ``sub/file`` whose ``sub`` is a link to a folder elsewhere is
@@ -159,6 +160,11 @@ def remove_owned(directory: Path) -> list[str]:
     for name in (OWNED_LIST, LOCK_NAME):
         _remove_inside(directory, name, subtree=False)
     folders = {p for n in owned for p in Path(n).parents if p != Path(".")}
+    for folder in [Path("."), *folders]:  # what a kill inside atomic_write left there
+        with contextlib.suppress(OSError):
+            for name in os.listdir(directory / folder):
+                if is_interrupted_write(name):
+                    _remove_inside(directory, (folder / name).as_posix(), subtree=False)
     for folder in sorted(folders, key=lambda p: -len(p.parts)):
         _remove_inside(directory, folder.as_posix(), subtree=False, folder=True)
     with contextlib.suppress(OSError):
