@@ -207,15 +207,19 @@ from jaxdqn.run import device, programs
 assert len(jax.devices()) == 4, jax.devices()
 config = jaxdqn.DQNConfig(total_timesteps=300, learning_starts=100, net_arch=(6,),
                           seed_group_size=1)
+from jax.experimental import serialize_executable
 loaded, load_for = [], programs.load_for
 programs.load_for = lambda c, d: (lambda out: loaded.append([d.id, out is not None]) or out)(
     load_for(c, d))
+serialized, serialize = [], serialize_executable.serialize
+serialize_executable.serialize = lambda c: serialized.append(1) or serialize(c)
 once = jaxdqn.train(config, "Tank-v0", seeds=4, progress=False)
 device._per_device = lambda program, once: program  # each device compiles its own
 own = jaxdqn.train(config, "Tank-v0", seeds=4, progress=False)
 same = all(np.array_equal(a, b, equal_nan=True) for a, b in zip(
     jax.tree.leaves((once.params, once.loss)), jax.tree.leaves((own.params, own.loss))))
-print("RESULT" + json.dumps({"loaded": sorted(loaded), "same": same}))
+print("RESULT" + json.dumps({"loaded": sorted(loaded), "serialized": len(serialized),
+                             "same": same}))
 """
 
 
@@ -239,6 +243,7 @@ def test_four_cpu_devices_run_the_first_ones_executable_with_the_same_bits():
     line = next(x for x in proc.stdout.splitlines() if x.startswith("RESULT"))
     seen = json.loads(line[len("RESULT") :])
     assert seen["loaded"] == [[d, True] for d in (1, 1, 2, 2, 3, 3)]  # init and chunk
+    assert seen["serialized"] == 2  # each program once, not once per further device
     assert seen["same"]
 
 

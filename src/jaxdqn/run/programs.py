@@ -50,6 +50,7 @@ import os
 import pickle
 import platform as machine
 import threading
+import weakref
 from collections.abc import Callable
 from importlib import metadata
 from pathlib import Path
@@ -336,6 +337,11 @@ def _write_executable(path: Path, compiled: Any, out_tree: Any) -> None:
 # -- one compile for every CPU device of a process ----------------------------------------------
 
 
+#: Each first compile's serialized form, made once however many devices load it (0.15 s a
+#: device for a small Tank chunk program).
+_serialized: weakref.WeakKeyDictionary = weakref.WeakKeyDictionary()
+
+
 def load_for(compiled: Any, device: Any) -> Any | None:
     """``compiled`` (a fresh compile for one CPU device) loaded to run on ``device``, another
     CPU device of the same process: the same machine code, retargeted, no compile. None off
@@ -346,7 +352,10 @@ def load_for(compiled: Any, device: Any) -> Any | None:
     from jax.experimental import serialize_executable
 
     try:
-        return _load_serialized(*serialize_executable.serialize(compiled), device)
+        form = _serialized.get(compiled)
+        if form is None:
+            form = _serialized[compiled] = serialize_executable.serialize(compiled)
+        return _load_serialized(*form, device)
     except Exception as error:  # a JAX whose private form changed: compile instead
         log.info("jaxdqn: an executable could not be loaded for %s (%s); compiling", device, error)
         return None
