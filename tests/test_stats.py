@@ -39,6 +39,26 @@ def test_a_normal_mean_interval_covers_about_95_percent():
     assert 0.88 <= covered / 200 <= 0.99
 
 
+def test_the_t_interval_is_students_and_wider_than_the_bootstrap_at_eight_seeds():
+    """At 8 normal seeds the t interval covers about 95%, the percentile bootstrap less: the
+    reason the rainbow-minatar summary shows both."""
+    values = np.array([1.2, -0.3, 0.8, 2.1, 0.4, 1.7, -0.6, 0.9])
+    low, high = stats.t_mean_ci(values)
+    half = scipy_stats.t.ppf(0.975, 7) * values.std(ddof=1) / np.sqrt(8)
+    np.testing.assert_allclose([low, high], [values.mean() - half, values.mean() + half])
+    rng = np.random.default_rng(2)
+    t_covered = boot_covered = 0
+    for _ in range(400):
+        sample = rng.normal(size=8)
+        low, high = stats.t_mean_ci(sample)
+        t_covered += low <= 0.0 <= high
+        low, high = stats.bootstrap_mean_ci(sample, resamples=400, seed=int(rng.integers(1e9)))
+        boot_covered += low <= 0.0 <= high
+    assert 0.92 <= t_covered / 400 <= 0.98
+    assert boot_covered < t_covered
+    assert all(np.isnan(stats.t_mean_ci(np.array([1.0]))))
+
+
 def test_fewer_than_two_values_have_no_interval():
     assert all(np.isnan(stats.bootstrap_mean_ci(np.array([1.0]))))
     summary = stats.summarize(np.array([2.0]))

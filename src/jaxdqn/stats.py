@@ -70,6 +70,16 @@ def bootstrap_mean_ci(
     )
 
 
+def t_mean_ci(values: np.ndarray, *, level: float = 0.95) -> tuple[float, float]:
+    """Student's t interval for the mean of ``values``: wider than the percentile bootstrap
+    at a few seeds, where the bootstrap covers less than its level."""
+    values = np.asarray(values, np.float64)
+    if values.size < 2:
+        return float("nan"), float("nan")
+    half = scipy_stats.t.ppf(0.5 + level / 2, values.size - 1) * scipy_stats.sem(values)
+    return float(values.mean() - half), float(values.mean() + half)
+
+
 def _resamples(size: int, resamples: int, seed: int) -> np.ndarray:
     """Indices ``[resamples, size]`` of the seeds drawn with replacement (a fixed generator)."""
     return np.random.default_rng(seed).integers(0, size, size=(resamples, size))

@@ -73,6 +73,24 @@ def test_the_difference_pairs_the_same_seeds():
     assert n == 1 and math.isnan(low) and math.isnan(high)  # no interval under 5 seeds
 
 
+def test_each_verdict_carries_students_t_interval_of_the_same_differences():
+    from jaxdqn import stats
+
+    score = f"final_{rainbow_minatar.WINDOW}_episodes_mean"
+    rainbow = [5.0, 6.0, 5.5, 7.0, 6.2, 4.8]
+    no_per = [5.9, 6.1, 6.8, 7.2, 6.0, 5.9]
+    rows = [
+        {"arm": arm, "seed": seed, score: value}
+        for arm, values in (("rainbow", rainbow), ("no_per", no_per), ("no_c51", no_per[:3]))
+        for seed, value in enumerate(values)
+    ]
+    table = rainbow_minatar.verdicts(pd.DataFrame(rows)).set_index("arm")
+    expected = stats.t_mean_ci(np.subtract(no_per, rainbow))
+    assert (table.loc["no_per", "t95_low"], table.loc["no_per", "t95_high"]) == expected
+    assert table.loc["no_per", "t95_low"] < table.loc["no_per", "ci95_low"]  # the wider one
+    assert math.isnan(table.loc["no_c51", "t95_low"])  # under 5 seeds: none
+
+
 def test_game_is_checked_before_any_work(tmp_path):
     with pytest.raises(ValueError, match="game must be one of breakout, space_invaders"):
         run_experiment("rainbow-minatar", tmp_path / "r", scale="tiny", game="asterix")

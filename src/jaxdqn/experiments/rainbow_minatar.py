@@ -281,11 +281,16 @@ def per_seed_table(results: dict) -> pd.DataFrame:
 # --------------------------------------------------------------------------------------------
 
 
-def paired_difference(ablation: pd.Series, rainbow: pd.Series) -> tuple[float, float, float, int]:
-    """``(mean, low, high, n)``: the mean over the seeds both arms scored of ablation minus
-    Rainbow (each indexed by seed), its 95% bootstrap interval (nan under ``MIN_SEEDS``)."""
+def paired_differences(ablation: pd.Series, rainbow: pd.Series) -> np.ndarray:
+    """Ablation minus Rainbow on each seed both arms scored (each indexed by seed)."""
     both = pd.concat({"a": ablation, "r": rainbow}, axis=1, join="inner").dropna()
-    differences = (both["a"] - both["r"]).to_numpy(np.float64)
+    return (both["a"] - both["r"]).to_numpy(np.float64)
+
+
+def paired_difference(ablation: pd.Series, rainbow: pd.Series) -> tuple[float, float, float, int]:
+    """``(mean, low, high, n)``: the mean of ``paired_differences``, its 95% bootstrap
+    interval (nan under ``MIN_SEEDS``) and the number of seeds."""
+    differences = paired_differences(ablation, rainbow)
     if differences.size == 0:
         return math.nan, math.nan, math.nan, 0
     low, high = (
@@ -308,7 +313,9 @@ def verdict(low: float, high: float) -> str:
 
 
 def verdicts(per_seed: pd.DataFrame) -> pd.DataFrame:
-    """One row per ablation: the paired difference from Rainbow, its interval and verdict."""
+    """One row per ablation: the paired difference from Rainbow, its interval and verdict,
+    and Student's t interval of the same differences (``t95_low``, ``t95_high``: a check of
+    the rule's interval at few seeds, not the rule)."""
     score = f"final_{WINDOW}_episodes_mean"
     by_arm = {arm: rows.set_index("seed")[score] for arm, rows in per_seed.groupby("arm")}
     rows = []
@@ -316,9 +323,14 @@ def verdicts(per_seed: pd.DataFrame) -> pd.DataFrame:
         if arm not in by_arm or "rainbow" not in by_arm:
             continue
         mean, low, high, n = paired_difference(by_arm[arm], by_arm["rainbow"])
+        t_low, t_high = (
+            stats.t_mean_ci(paired_differences(by_arm[arm], by_arm["rainbow"]))
+            if n >= MIN_SEEDS
+            else (math.nan,) * 2
+        )
         rows.append(
             {"arm": arm, "difference": mean, "ci95_low": low, "ci95_high": high, "seeds": n,
-             "verdict": verdict(low, high)}
+             "verdict": verdict(low, high), "t95_low": t_low, "t95_high": t_high}
         )  # fmt: skip
     return pd.DataFrame(rows)
 
@@ -383,7 +395,9 @@ def summary(
             if math.isfinite(row.ci95_low)
             else f"no interval under {MIN_SEEDS} seeds"
         )
-        + f" | {row.seeds} | **{row.verdict}** | {findings.get(row.arm, 'not read')} |"
+        + f" | {row.seeds} | **{row.verdict}** | "
+        + (f"[{row.t95_low:+.2f}, {row.t95_high:+.2f}]" if math.isfinite(row.t95_low) else "–")
+        + f" | {findings.get(row.arm, 'not read')} |"
         for row in verdicts(per_seed).itertuples()
     ]
     budget = (
@@ -445,10 +459,14 @@ def summary(
         f"The rule (`rainbow_minatar.verdict`), fixed before any full run: the paired "
         f"difference of final scores (ablation minus Rainbow, the same seeds) with its 95% "
         f"bootstrap interval; below 0, removing the component **hurts**; above 0, it "
-        f"**helps**; else **no difference detected**. The paper's column is {PAPER_READ}.",
+        f"**helps**; else **no difference detected**. The t column checks the rule's interval: "
+        "Student's t interval of the same differences, added after the first verdicts; at a "
+        "few seeds the percentile bootstrap is narrower than it should be, so a verdict whose "
+        f"t interval holds 0 is marginal. The paper's column is {PAPER_READ}.",
         "",
-        "| ablation | difference | 95% CI | seeds | verdict | paper (read from its figure) |",
-        "|---|---|---|---|---|---|",
+        "| ablation | difference | 95% CI | seeds | verdict | t interval (check) | paper (read "
+        "from its figure) |",
+        "|---|---|---|---|---|---|---|",
         *ablations,
         "",
         "## Protocol differences",
