@@ -106,33 +106,6 @@ def assert_solved_matches_history(result, history):
         assert result.steps_to_solve()[i] == result.episode_lengths[i, : first + 1].sum()
 
 
-def test_two_devices_compile_once_with_the_cache_off_and_give_the_same_bits(monkeypatch):
-    """With the compilation cache off, the second CPU device loads the first one's
-    executable (``programs.CompiledOnce``) instead of compiling its own."""
-    from jax._src import compiler
-
-    from jaxdqn.run import programs
-
-    if len(jax.devices()) < 2 or jax.devices()[0].platform != "cpu":
-        pytest.skip("needs two CPU devices")
-    env, params = jaxdqn.make("Maze-v0", layout=SMALL)
-    config = QLearningConfig(episodes=7, alpha=0.4, history_every=7)  # compiled by no other test
-    compiles, backend_compile = [], compiler.backend_compile_and_load
-
-    def counted(backend, module, *args):
-        compiles.append(str(module.operation.attributes["sym_name"]))
-        return backend_compile(backend, module, *args)
-
-    monkeypatch.setattr(compiler, "backend_compile_and_load", counted)
-    monkeypatch.setattr(compiler, "_cache_read", lambda *args, **kwargs: (None, None))
-    monkeypatch.setattr(programs, "store_dir", lambda: None)
-    both = train_tabular(config, (env, params), seeds=[1, 2, 3, 4])
-    assert sum("train" in name for name in compiles) == 1, compiles
-    alone = train_tabular(config, (env, params), seeds=[1, 2, 3, 4], devices=jax.devices()[:1])
-    for name in ("episode_returns", "q_table"):
-        np.testing.assert_array_equal(getattr(both, name), getattr(alone, name), name)
-
-
 def test_one_seed_alone_equals_that_seed_in_a_batch_on_any_device_count(tmp_path):
     env, params = jaxdqn.make("Maze-v0", layout=SMALL, random_goal=True)
     config = QLearningConfig(

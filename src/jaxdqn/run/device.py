@@ -122,6 +122,14 @@ def _chunk_once(plan: Plan, length: int) -> Callable:
     return programs.CompiledOnce(_chunk_program(plan, length))
 
 
+def _per_device(program: Callable, once: Callable) -> Callable:
+    """The plain ``jit`` where the persistent compilation cache is on: each device compiles
+    its own, which the cache keeps for later processes (it keys a CPU executable on its
+    device, so one loaded for another device would leave that device's entry unwritten);
+    with the cache off, ``once``: one compile, loaded for every further device."""
+    return program if programs.store_dir() is not None else once
+
+
 @functools.lru_cache(maxsize=16)
 def _stored_init(plan: Plan, key: str) -> Callable:
     """``_init_program``, lowered once into the program store (``programs``)."""
@@ -343,9 +351,7 @@ class DeviceRun:
         ``(block, t0) -> (block, logs, block.diverged)``, the block donated; from the program
         store where the run has a key (``programs``), else the ``jit``."""
         if self.program_key is None:
-            return programs.per_device(
-                _chunk_program(self.plan, length), _chunk_once(self.plan, length)
-            )
+            return _per_device(_chunk_program(self.plan, length), _chunk_once(self.plan, length))
         return _stored_chunk(self.plan, length, self.program_key)
 
     def chunk_memory(self, length: int):
@@ -375,7 +381,7 @@ class DeviceRun:
                 return t
         blocks = self.local_blocks(self.put(self.grouped_args))
         if self.program_key is None:
-            init = programs.per_device(self._init, _init_once(self.plan))
+            init = _per_device(self._init, _init_once(self.plan))
         else:
             init = _stored_init(self.plan, self.program_key)
         self.state = self.global_array(on_each_device(init, [tuple(b) for b in blocks]))

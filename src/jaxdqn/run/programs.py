@@ -395,15 +395,6 @@ def _load_serialized(blob: bytes, in_tree: Any, out_tree: Any, device: Any) -> A
     )
 
 
-def per_device(program: Callable, once: Callable) -> Callable:
-    """The plain ``jit`` ``program`` where the persistent compilation cache is on: each device
-    compiles its own, which the cache keeps for later processes (it keys a CPU executable on
-    its device, so one loaded for another device would leave that device's entry unwritten);
-    with the cache off, ``once`` (its ``CompiledOnce``): one compile, loaded for every
-    further device."""
-    return program if store_dir() is not None else once
-
-
 class CompiledOnce:
     """``jitted`` run on several CPU devices of a process, compiled once per argument
     signature: the first device's call compiles it, each further device loads that

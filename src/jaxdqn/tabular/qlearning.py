@@ -495,12 +495,9 @@ def _make_train(env: Maze, config: QLearningConfig, limit: int):
 def _compiled_train(env: Maze, config: QLearningConfig, limit: int, devices: list) -> Any:
     """``(seeds [S], params, starts [P], goals [P]) -> outputs [S, ...]`` on host: each device
     runs the one-device program on its contiguous block of seeds (``on_each_device``, as the
-    DQN driver), compiled once for every device where the compilation cache is off."""
-    from jaxdqn.run import programs  # the DQN driver's package: not loaded by the import
-
+    DQN driver)."""
     key = ("train", maze_key(env), config, limit)
     program = cached_program(key, lambda: jax.jit(_make_train(env, config, limit)))
-    once = cached_program(("once", *key), lambda: programs.CompiledOnce(program))
 
     def train(seeds: np.ndarray, params: Any, starts, goals) -> tuple[np.ndarray, ...]:
         blocks = np.split(seeds, len(devices))
@@ -508,7 +505,7 @@ def _compiled_train(env: Maze, config: QLearningConfig, limit: int, devices: lis
             jax.device_put((block, params, starts, goals), device)
             for block, device in zip(blocks, devices, strict=True)
         ]
-        outputs = jax.device_get(on_each_device(programs.per_device(program, once), calls))
+        outputs = jax.device_get(on_each_device(program, calls))
         return tuple(np.concatenate(parts) for parts in zip(*outputs, strict=True))
 
     return train
