@@ -13,7 +13,9 @@ import numpy as np
 import pandas as pd
 import pytest
 from PIL import Image
+from scipy import stats as scipy_stats
 
+from jaxdqn import stats
 from jaxdqn.experiments import minatar, run_experiment
 
 # An experiment (or benchmark) run end to end: in the slow part of the suite, which CI runs.
@@ -46,6 +48,25 @@ def test_the_rule_combines_both_sides_standard_errors():
     d, low, high = minatar.difference_interval(10.0, (8.04, 11.96), 8.0, 0.75)
     assert d == pytest.approx(2.0)
     assert (low, high) == pytest.approx((2.0 - 1.96 * 1.25, 2.0 + 1.96 * 1.25), abs=1e-3)
+
+
+def test_the_t_check_is_students_interval_of_the_difference():
+    finals = np.array([5.9, 7.4, 6.1, 6.8, 7.7, 6.2])
+    # No spread on the paper's side: Welch's degrees of freedom are the seeds' n - 1, and the
+    # interval is the t interval of jaxdqn's mean, shifted by the paper's value.
+    t_low, t_high = stats.t_mean_ci(finals)
+    found = minatar.t_difference_interval(finals, 6.0, 0.0)
+    assert found == pytest.approx((finals.mean() - 6.0, t_low - 6.0, t_high - 6.0))
+    # Equal standard errors, 6 seeds against the paper's 30 runs: df = 4 / (1/5 + 1/29).
+    se = finals.std(ddof=1) / np.sqrt(6)
+    d, low, high = minatar.t_difference_interval(finals, 6.0, se)
+    half = scipy_stats.t.ppf(0.975, 4 / (1 / 5 + 1 / 29)) * np.sqrt(2) * se
+    assert (low, high) == pytest.approx((d - half, d + half))
+    # Wider than the rule's interval from the bootstrap at 6 seeds.
+    _, rule_low, rule_high = minatar.difference_interval(
+        finals.mean(), stats.bootstrap_mean_ci(finals), 6.0, se
+    )
+    assert low < rule_low and rule_high < high
 
 
 @pytest.mark.parametrize(
@@ -156,3 +177,5 @@ def test_the_committed_summaries_are_what_their_files_give(tmp_path):
     assert "| Freeway-MinAtar | 8 × 500,000 |" in overview and "| 34.46 ± 1.74 |" in overview
     # The first version's figure, at the preset's step size: Breakout agrees there.
     assert "| 6.72 ± 0.20 | +0.11 [-0.40, +0.62] | agrees (margin ±1) |" in overview
+    # The t check: Space Invaders' agreement is marginal, the docs say so.
+    assert "| agrees (margin ±4.3) | [-1.43, +4.32]: cannot tell |" in overview

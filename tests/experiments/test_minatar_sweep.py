@@ -191,3 +191,8 @@ def test_the_committed_sweep_summaries_are_what_their_files_give(tmp_path):
         text = minatar_sweep.summarize(copy)
         assert text == (game / "summary.md").read_text(), game.name
         assert "first version's figure" in text
+    # The t check beside the rule: Breakout's 2^-9 agrees with the paper's curve, marginally.
+    assert (
+        "| 8.44 (+0.16): agrees (t: cannot tell) |"
+        in (committed / "breakout/summary.md").read_text()
+    )

@@ -24,6 +24,7 @@ from pathlib import Path
 import jax
 import numpy as np
 import pandas as pd
+from scipy import stats as scipy_stats
 
 import jaxdqn
 from jaxdqn import plots, presets, stats
@@ -323,11 +324,37 @@ def verdict(
     if not all(np.isfinite(values)):
         return "not compared"
     _, low, high = difference_interval(jaxdqn_mean, jaxdqn_ci95, paper_mean, paper_band_half)
+    return judge(low, high, margin)
+
+
+def judge(low: float, high: float, margin: float) -> str:
+    """``verdict``'s reading of a difference's interval ``[low, high]`` against ``margin``."""
     if -margin <= low and high <= margin:
         return "agrees"
     if low > 0 or high < 0:
         return "differs"
     return "cannot tell"
+
+
+def t_difference_interval(
+    final: np.ndarray, paper_mean: float, paper_band_half: float
+) -> tuple[float, float, float]:
+    """``(difference, low, high)`` as ``difference_interval``, by Student's t: jaxdqn's
+    standard error from its seeds' sample deviation, the paper's its band's half-width (1 SE
+    over its ``PAPER_RUNS`` runs), Welch–Satterthwaite's degrees of freedom.
+
+    A check of the rule, added after its first verdicts: at 6–16 seeds the percentile
+    bootstrap's interval is narrower than a 95% one (``tests/test_stats.py`` shows it) and
+    the normal quantile is smaller than t's, so the rule's "agrees" and "differs" come easier
+    than they should; a verdict this interval does not repeat is marginal.
+    """
+    final = np.asarray(final, np.float64)
+    ours = float(final.std(ddof=1)) / math.sqrt(final.size)
+    se = math.hypot(ours, paper_band_half)
+    df = se**4 / (ours**4 / (final.size - 1) + paper_band_half**4 / (PAPER_RUNS - 1))
+    half = float(scipy_stats.t.ppf(0.975, df)) * se
+    difference = final_mean(final) - paper_mean
+    return difference, difference - half, difference + half
 
 
 def comparison(game: str, final: np.ndarray, frames: int, reference: pd.DataFrame | None) -> dict:
@@ -349,6 +376,8 @@ def comparison(game: str, final: np.ndarray, frames: int, reference: pd.DataFram
         found["reason"] = "no interval under 5 seeds"
     if found["verdict"] != "not compared":
         found["difference"] = difference_interval(mean, ci, paper, found["paper_half"])
+        found["t_difference"] = t_difference_interval(final, paper, found["paper_half"])
+        found["t_verdict"] = judge(*found["t_difference"][1:], found["margin"])
     return found
 
 
@@ -473,7 +502,22 @@ def describe_comparison(found: dict, frames: int) -> str:
         f"±{found['paper_half']:.2f}, read as 1 SE over its {PAPER_RUNS} runs); jaxdqn's "
         f"mean {found['mean']:.2f} [95% CI {found['ci'][0]:.2f}, {found['ci'][1]:.2f}] is "
         f"{difference:+.2f} from it [95% CI {low:+.2f}, {high:+.2f}], against an equivalence "
-        f"margin of ±{found['margin']:g}: **{found['verdict']}**."
+        f"margin of ±{found['margin']:g}: **{found['verdict']}**. {describe_check(found)}"
+    )
+
+
+def describe_check(found: dict) -> str:
+    """The t check of a compared verdict (``t_difference_interval``) in one sentence."""
+    _, low, high = found["t_difference"]
+    check = found["t_verdict"]
+    return (
+        f"Student's t interval of the difference, a check added after the first verdicts, "
+        f"is [{low:+.2f}, {high:+.2f}]: "
+        + (
+            "the same verdict."
+            if check == found["verdict"]
+            else f"{check}, so the verdict is marginal."
+        )
     )
 
 
@@ -685,7 +729,10 @@ def overview(
             f"68% interval over {PAPER_RUNS} runs (±1 SE). The verdict (`minatar.verdict`): "
             "the difference's 95% interval, both sides' standard errors combined, inside the "
             "equivalence margin (a tenth of the paper's score at 5M frames), agrees; else "
-            "excluding 0, differs; else cannot tell.",
+            "excluding 0, differs; else cannot tell. The t column checks the rule's interval "
+            "(`minatar.t_difference_interval`, added after the first verdicts): Student's t "
+            "with Welch's degrees of freedom, wider than the rule's at a few seeds; a verdict "
+            "it does not repeat is marginal.",
             "",
             "Against the paper's figure (its curves most likely at each game's best step size):",
             "",
@@ -706,25 +753,27 @@ def overview(
 def _overview_rows(directory: Path, table: pd.DataFrame | None) -> list[str]:
     """The overview's table of every game in ``directory`` against ``table``."""
     rows = ["| game | seeds × frames | final 100 episodes, mean ± std [95% CI] | paper's DQN "
-            "(drawn band) | difference [95% CI] | verdict |",
-            "|---|---|---|---|---|---|"]  # fmt: skip
+            "(drawn band) | difference [95% CI] | verdict | t interval (check) |",
+            "|---|---|---|---|---|---|---|"]  # fmt: skip
     for game in GAMES:
         per_seed, curve = directory / game / "per_seed.csv", directory / game / "curve.csv"
         if not per_seed.is_file() or not curve.is_file():
-            rows.append(f"| {GAMES[game]} | not run | | | | |")
+            rows.append(f"| {GAMES[game]} | not run | | | | | |")
             continue
         final = pd.read_csv(per_seed)[f"final_{WINDOW}_episodes_mean"].to_numpy()
         frames = int(pd.read_csv(curve)["frames"].iloc[-1])
         found = comparison(game, final, frames, table)
         if found["verdict"] == "not compared":
-            paper, difference, word = "", "", f"not compared: {found['reason']}"
+            paper, difference, word, check = "", "", f"not compared: {found['reason']}", ""
         else:
             d, low, high = found["difference"]
             paper = f"{found['paper']:.2f} ± {found['paper_half']:.2f}"
             difference = f"{d:+.2f} [{low:+.2f}, {high:+.2f}]"
             word = f"{found['verdict']} (margin ±{found['margin']:g})"
+            _, t_low, t_high = found["t_difference"]
+            check = f"[{t_low:+.2f}, {t_high:+.2f}]: {found['t_verdict']}"
         rows.append(
             f"| {GAMES[game]} | {final.size} × {frames:,} | {spread(final)} | {paper} | "
-            f"{difference} | {word} |"
+            f"{difference} | {word} | {check} |"
         )
     return rows

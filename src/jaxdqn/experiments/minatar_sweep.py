@@ -466,7 +466,10 @@ def summary(
             if found is None or found["verdict"] == "not compared":
                 cells.append("not compared")
                 continue
-            cells.append(f"{found['mean']:.2f} ({found['difference'][0]:+.2f}): {found['verdict']}")
+            check = "" if found["t_verdict"] == found["verdict"] else f" (t: {found['t_verdict']})"
+            cells.append(
+                f"{found['mean']:.2f} ({found['difference'][0]:+.2f}): {found['verdict']}{check}"
+            )
             if found["verdict"] == "agrees":
                 agree.append(_alpha(k))
         compared = any(c != "not compared" for c in cells)
@@ -477,6 +480,13 @@ def summary(
     )
     if first is not None and first["verdict"] == "not compared":
         lines += ["", f"Not compared: {first['reason']}."]
+    lines += [
+        "",
+        "In brackets where it reads otherwise: the verdict of Student's t interval of the "
+        "same difference (`minatar.t_difference_interval`), a check added after the first "
+        f"verdicts; the rule's interval is narrower at {seeds} seeds, so such a verdict is "
+        "marginal.",
+    ]
     lines += ["", "## The sensitivity curve's shape", ""]
     lines.append(
         "The paper's sensitivity figure is the mean of the final 100 episodes at **5M frames**; "
