@@ -59,6 +59,16 @@ def test_the_t_interval_is_students_and_wider_than_the_bootstrap_at_eight_seeds(
     assert all(np.isnan(stats.t_mean_ci(np.array([1.0]))))
 
 
+def test_welchs_interval_is_the_difference_with_welch_satterthwaite_degrees_of_freedom():
+    a, b = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0]), np.array([2.0, 2.5, 3.0, 10.0])
+    va, vb = a.var(ddof=1) / 6, b.var(ddof=1) / 4
+    df = (va + vb) ** 2 / (va**2 / 5 + vb**2 / 3)
+    half = scipy_stats.t.ppf(0.975, df) * np.sqrt(va + vb)
+    d = a.mean() - b.mean()
+    np.testing.assert_allclose(stats.welch_t_difference_ci(a, b), [d - half, d + half])
+    assert all(np.isnan(stats.welch_t_difference_ci(a, np.array([1.0]))))
+
+
 def test_fewer_than_two_values_have_no_interval():
     assert all(np.isnan(stats.bootstrap_mean_ci(np.array([1.0]))))
     summary = stats.summarize(np.array([2.0]))

@@ -80,6 +80,18 @@ def t_mean_ci(values: np.ndarray, *, level: float = 0.95) -> tuple[float, float]
     return float(values.mean() - half), float(values.mean() + half)
 
 
+def welch_t_difference_ci(
+    a: np.ndarray, b: np.ndarray, *, level: float = 0.95
+) -> tuple[float, float]:
+    """Welch's t interval for ``mean(a) - mean(b)`` (scipy's unequal-variance ``ttest_ind``);
+    nan with fewer than 2 values on a side."""
+    a, b = np.asarray(a, np.float64), np.asarray(b, np.float64)
+    if a.size < 2 or b.size < 2:
+        return float("nan"), float("nan")
+    found = scipy_stats.ttest_ind(a, b, equal_var=False).confidence_interval(level)
+    return float(found.low), float(found.high)
+
+
 def _resamples(size: int, resamples: int, seed: int) -> np.ndarray:
     """Indices ``[resamples, size]`` of the seeds drawn with replacement (a fixed generator)."""
     return np.random.default_rng(seed).integers(0, size, size=(resamples, size))

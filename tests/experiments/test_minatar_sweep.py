@@ -196,3 +196,6 @@ def test_the_committed_sweep_summaries_are_what_their_files_give(tmp_path):
         "| 8.44 (+0.16): agrees (t: cannot tell) |"
         in (committed / "breakout/summary.md").read_text()
     )
+    # Freeway's orders 2^-10 > 2^-11 > 2^-12 are the normal interval's, not Welch's t.
+    freeway = (committed / "freeway/summary.md").read_text()
+    assert "| +13.68 [+0.91, +26.44] | > | [-2.91, +30.26]: cannot tell |" in freeway

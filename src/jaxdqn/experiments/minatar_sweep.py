@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 
 import jaxdqn
-from jaxdqn import plots
+from jaxdqn import plots, stats
 from jaxdqn.config import DQNConfig
 from jaxdqn.envs import record as env_record
 from jaxdqn.experiments import minatar
@@ -388,15 +388,22 @@ def sensitivity_pairs(game: str, per_seed: pd.DataFrame) -> list[dict]:
         a = per_seed.loc[per_seed["log2_alpha"] == larger, column].to_numpy()
         b = per_seed.loc[per_seed["log2_alpha"] == smaller, column].to_numpy()
         d, low, high = normal_difference(a, b)
-        here = ">" if low > 0 else "<" if high < 0 else "cannot tell"
+        here = _order(low, high)
+        t_low, t_high = stats.welch_t_difference_ci(a, b)
         there = None
         if paper is not None and {larger, smaller} <= set(paper.index):
             gap = paper.loc[larger, "final_mean"] - paper.loc[smaller, "final_mean"]
             there = ">" if gap > 0 else "<"
         rows.append(
-            {"pair": (larger, smaller), "difference": (d, low, high), "here": here, "paper": there}
-        )
+            {"pair": (larger, smaller), "difference": (d, low, high), "here": here,
+             "paper": there, "t_interval": (t_low, t_high), "t_here": _order(t_low, t_high)}
+        )  # fmt: skip
     return rows
+
+
+def _order(low: float, high: float) -> str:
+    """The order a difference's interval says: ">" above 0, "<" below, else "cannot tell"."""
+    return ">" if low > 0 else "<" if high < 0 else "cannot tell"
 
 
 def _alpha(k: int) -> str:
@@ -492,14 +499,24 @@ def summary(
         "The paper's sensitivity figure is the mean of the final 100 episodes at **5M frames**; "
         f"this run's are at {int(frames[-1]):,}, so its order of the α can differ for that "
         "reason alone. Each neighbouring pair: the difference of final scores (normal 95% "
-        "interval from both standard errors), the order it says, and the figure's:"
+        "interval from both standard errors), the order it says, Welch's t interval of the "
+        "same difference with its order (a check added after the first orders: an order it "
+        "does not repeat is marginal), and the figure's:"
     )
-    lines += ["", "| pair | difference [95% CI] | here | paper at 5M |", "|---|---|---|---|"]
+    lines += [
+        "",
+        "| pair | difference [95% CI] | here | Welch's t (check) | paper at 5M |",
+        "|---|---|---|---|---|",
+    ]
     for row in sensitivity_pairs(game, per_seed):
         d, low, high = row["difference"]
         interval = f"{d:+.2f} [{low:+.2f}, {high:+.2f}]" if np.isfinite(low) else f"{d:+.2f}"
+        t_low, t_high = row["t_interval"]
+        check = f"[{t_low:+.2f}, {t_high:+.2f}]: {row['t_here']}" if np.isfinite(t_low) else "–"
         pair = f"{_alpha(row['pair'][0])} vs {_alpha(row['pair'][1])}"
-        lines.append(f"| {pair} | {interval} | {row['here']} | {row['paper'] or 'not in figure'} |")
+        lines.append(
+            f"| {pair} | {interval} | {row['here']} | {check} | {row['paper'] or 'not in figure'} |"
+        )
     means = per_seed.groupby("log2_alpha")[column].mean()
     paper = load_sensitivity(game)
     best_here = int(means.idxmax())
