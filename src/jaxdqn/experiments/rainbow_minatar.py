@@ -290,7 +290,10 @@ def paired_differences(ablation: pd.Series, rainbow: pd.Series) -> np.ndarray:
 def paired_difference(ablation: pd.Series, rainbow: pd.Series) -> tuple[float, float, float, int]:
     """``(mean, low, high, n)``: the mean of ``paired_differences``, its 95% bootstrap
     interval (nan under ``MIN_SEEDS``) and the number of seeds."""
-    differences = paired_differences(ablation, rainbow)
+    return _mean_interval(paired_differences(ablation, rainbow))
+
+
+def _mean_interval(differences: np.ndarray) -> tuple[float, float, float, int]:
     if differences.size == 0:
         return math.nan, math.nan, math.nan, 0
     low, high = (
@@ -322,12 +325,9 @@ def verdicts(per_seed: pd.DataFrame) -> pd.DataFrame:
     for arm in ABLATIONS:
         if arm not in by_arm or "rainbow" not in by_arm:
             continue
-        mean, low, high, n = paired_difference(by_arm[arm], by_arm["rainbow"])
-        t_low, t_high = (
-            stats.t_mean_ci(paired_differences(by_arm[arm], by_arm["rainbow"]))
-            if n >= MIN_SEEDS
-            else (math.nan,) * 2
-        )
+        differences = paired_differences(by_arm[arm], by_arm["rainbow"])
+        mean, low, high, n = _mean_interval(differences)
+        t_low, t_high = stats.t_mean_ci(differences) if n >= MIN_SEEDS else (math.nan,) * 2
         rows.append(
             {"arm": arm, "difference": mean, "ci95_low": low, "ci95_high": high, "seeds": n,
              "verdict": verdict(low, high), "t95_low": t_low, "t95_high": t_high}
