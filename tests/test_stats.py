@@ -67,6 +67,10 @@ def test_welchs_interval_is_the_difference_with_welch_satterthwaite_degrees_of_f
     d = a.mean() - b.mean()
     np.testing.assert_allclose(stats.welch_t_difference_ci(a, b), [d - half, d + half])
     assert all(np.isnan(stats.welch_t_difference_ci(a, np.array([1.0]))))
+    # From the two sides' summaries (a paper known by its band): the same interval.
+    sides = ((np.sqrt(va), 6), (np.sqrt(vb), 4))
+    np.testing.assert_allclose(stats.welch_t_interval(d, sides), [d - half, d + half])
+    assert stats.welch_t_interval(1.5, ((0.0, 8), (0.0, 30))) == (1.5, 1.5)
 
 
 def test_fewer_than_two_values_have_no_interval():

@@ -6,6 +6,8 @@ signature: ``TypeError: deprecate_kwarg() missing 1 required positional argument
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 from scipy import stats as scipy_stats
 
@@ -90,6 +92,20 @@ def welch_t_difference_ci(
         return float("nan"), float("nan")
     found = scipy_stats.ttest_ind(a, b, equal_var=False).confidence_interval(level)
     return float(found.low), float(found.high)
+
+
+def welch_t_interval(
+    difference: float, sides: tuple[tuple[float, int], tuple[float, int]], *, level: float = 0.95
+) -> tuple[float, float]:
+    """Welch's t interval around ``difference`` from each side's ``(standard error, count)``:
+    ``welch_t_difference_ci`` where a side is known only by its summary (a paper's band).
+    Both standard errors 0: the interval is the difference itself."""
+    se = math.hypot(sides[0][0], sides[1][0])
+    if se == 0.0:
+        return float(difference), float(difference)
+    df = se**4 / sum(e**4 / (n - 1) for e, n in sides)
+    half = float(scipy_stats.t.ppf(0.5 + level / 2, df)) * se
+    return float(difference - half), float(difference + half)
 
 
 def _resamples(size: int, resamples: int, seed: int) -> np.ndarray:

@@ -24,7 +24,6 @@ from pathlib import Path
 import jax
 import numpy as np
 import pandas as pd
-from scipy import stats as scipy_stats
 
 import jaxdqn
 from jaxdqn import plots, presets, stats
@@ -350,11 +349,9 @@ def t_difference_interval(
     """
     final = np.asarray(final, np.float64)
     ours = float(final.std(ddof=1)) / math.sqrt(final.size)
-    se = math.hypot(ours, paper_band_half)
-    df = se**4 / (ours**4 / (final.size - 1) + paper_band_half**4 / (PAPER_RUNS - 1))
-    half = float(scipy_stats.t.ppf(0.975, df)) * se
     difference = final_mean(final) - paper_mean
-    return difference, difference - half, difference + half
+    sides = ((ours, final.size), (paper_band_half, PAPER_RUNS))
+    return difference, *stats.welch_t_interval(difference, sides)
 
 
 def comparison(game: str, final: np.ndarray, frames: int, reference: pd.DataFrame | None) -> dict:
