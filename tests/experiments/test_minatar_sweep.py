@@ -199,3 +199,38 @@ def test_the_committed_sweep_summaries_are_what_their_files_give(tmp_path):
     # Freeway's orders 2^-10 > 2^-11 > 2^-12 are the normal interval's, not Welch's t.
     freeway = (committed / "freeway/summary.md").read_text()
     assert "| +13.68 [+0.91, +26.44] | > | [-2.91, +30.26]: cannot tell |" in freeway
+    # The paired check separates 2^-12 > 2^-13, which the rule's interval cannot tell.
+    assert (
+        "| +8.53 [-2.04, +19.10] | cannot tell | [-4.38, +21.44]: cannot tell | [+0.72, +16.35]: > |"
+        in freeway
+    )
+
+
+def test_the_paired_check_pairs_each_seed_with_itself_across_alpha():
+    """Seeds far apart, each α's score its seed's plus a step of about 1: the paired t interval
+    (scipy's ttest_rel on the seeds' scores) finds the step where the unpaired ones cannot,
+    whatever the rows' order; a seed missing at one α drops out of that pair only."""
+    from scipy import stats as scipy_stats
+
+    base = {0: 0.0, 1: 40.0, 2: 15.0, 3: 70.0}
+
+    def score(k, s):
+        return base[s] - k + 0.1 * ((s + k) % 3)
+
+    rows = [
+        {"log2_alpha": k, "seed": s, "final_100_episodes_mean": score(k, s)}
+        for k in ALPHAS
+        for s in base
+        if not (k == ALPHAS[-1] and s == 3)
+    ]
+    per_seed = pd.DataFrame(rows).sample(frac=1.0, random_state=0)
+    pairs = minatar_sweep.sensitivity_pairs("breakout", per_seed)
+    for row in pairs:
+        larger, smaller = row["pair"]
+        seeds = [s for s in base if not (smaller == ALPHAS[-1] and s == 3)]
+        found = scipy_stats.ttest_rel(
+            [score(larger, s) for s in seeds], [score(smaller, s) for s in seeds]
+        ).confidence_interval(0.95)
+        assert row["paired_interval"] == pytest.approx((found.low, found.high))
+        assert row["here"] == row["t_here"] == "cannot tell"
+        assert row["paired_here"] == "<"

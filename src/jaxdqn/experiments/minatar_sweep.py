@@ -380,9 +380,13 @@ def load_sensitivity(game: str) -> pd.DataFrame | None:
 
 def sensitivity_pairs(game: str, per_seed: pd.DataFrame) -> list[dict]:
     """Each neighbouring pair of α: the difference of final scores here with its 95% interval,
-    the order it says (or "cannot tell"), and the paper's order at 5M frames."""
+    the order it says (or "cannot tell"), and the paper's order at 5M frames. Two checks
+    beside it: Welch's t interval of the same unpaired difference, and the paired t interval
+    of the per-seed differences (a seed has the same keys at every α, so its two scores are
+    a pair)."""
     paper = load_sensitivity(game)
     column = f"final_{minatar.WINDOW}_episodes_mean"
+    by_seed = per_seed.pivot(index="seed", columns="log2_alpha", values=column)
     rows = []
     for larger, smaller in itertools.pairwise(LOG2_ALPHAS):
         a = per_seed.loc[per_seed["log2_alpha"] == larger, column].to_numpy()
@@ -390,13 +394,20 @@ def sensitivity_pairs(game: str, per_seed: pd.DataFrame) -> list[dict]:
         d, low, high = normal_difference(a, b)
         here = _order(low, high)
         t_low, t_high = stats.welch_t_difference_ci(a, b)
+        paired = (
+            (by_seed[larger] - by_seed[smaller]).dropna().to_numpy()
+            if {larger, smaller} <= set(by_seed.columns)
+            else np.array([])
+        )
+        p_low, p_high = stats.t_mean_ci(paired)
         there = None
         if paper is not None and {larger, smaller} <= set(paper.index):
             gap = paper.loc[larger, "final_mean"] - paper.loc[smaller, "final_mean"]
             there = ">" if gap > 0 else "<"
         rows.append(
             {"pair": (larger, smaller), "difference": (d, low, high), "here": here,
-             "paper": there, "t_interval": (t_low, t_high), "t_here": _order(t_low, t_high)}
+             "paper": there, "t_interval": (t_low, t_high), "t_here": _order(t_low, t_high),
+             "paired_interval": (p_low, p_high), "paired_here": _order(p_low, p_high)}
         )  # fmt: skip
     return rows
 
@@ -499,23 +510,31 @@ def summary(
         "The paper's sensitivity figure is the mean of the final 100 episodes at **5M frames**; "
         f"this run's are at {int(frames[-1]):,}, so its order of the α can differ for that "
         "reason alone. Each neighbouring pair: the difference of final scores (normal 95% "
-        "interval from both standard errors), the order it says, Welch's t interval of the "
-        "same difference with its order (a check added after the first orders: an order it "
-        "does not repeat is marginal), and the figure's:"
+        "interval from both standard errors), the order it says, two checks added after the "
+        "first orders — Welch's t interval of the same difference, and the paired t interval "
+        "of the seeds' own differences (a seed has the same keys at every α) — each with its "
+        "order (an order a check does not repeat is marginal; one only a check finds is not the "
+        "rule's), and the figure's:"
     )
     lines += [
         "",
-        "| pair | difference [95% CI] | here | Welch's t (check) | paper at 5M |",
-        "|---|---|---|---|---|",
+        "| pair | difference [95% CI] | here | Welch's t (check) | paired t (check) "
+        "| paper at 5M |",
+        "|---|---|---|---|---|---|",
     ]
     for row in sensitivity_pairs(game, per_seed):
         d, low, high = row["difference"]
         interval = f"{d:+.2f} [{low:+.2f}, {high:+.2f}]" if np.isfinite(low) else f"{d:+.2f}"
         t_low, t_high = row["t_interval"]
-        check = f"[{t_low:+.2f}, {t_high:+.2f}]: {row['t_here']}" if np.isfinite(t_low) else "–"
+        checks = " | ".join(
+            f"[{c_low:+.2f}, {c_high:+.2f}]: {row[order]}" if np.isfinite(c_low) else "–"
+            for (c_low, c_high), order in (
+                (row["t_interval"], "t_here"), (row["paired_interval"], "paired_here")
+            )
+        )  # fmt: skip
         pair = f"{_alpha(row['pair'][0])} vs {_alpha(row['pair'][1])}"
         lines.append(
-            f"| {pair} | {interval} | {row['here']} | {check} | {row['paper'] or 'not in figure'} |"
+            f"| {pair} | {interval} | {row['here']} | {checks} | {row['paper'] or 'not in figure'} |"
         )
     means = per_seed.groupby("log2_alpha")[column].mean()
     paper = load_sensitivity(game)
